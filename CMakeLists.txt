@@ -1,0 +1,77 @@
+cmake_minimum_required(VERSION 3.25)
+project(metapref VERSION 0.1.0
+  DESCRIPTION "Meta-learned preference reward models and few-shot preference-based RL"
+  LANGUAGES CXX)
+
+include(GNUInstallDirs)
+
+option(METAPREF_BUILD_TESTS      "Build the unit tests"             ${PROJECT_IS_TOP_LEVEL})
+option(METAPREF_BUILD_EXAMPLES   "Build the example programs"       ${PROJECT_IS_TOP_LEVEL})
+option(METAPREF_BUILD_BENCHMARKS "Build the Google Benchmarks"      OFF)
+option(METAPREF_INSTALL          "Generate install/export rules"    ${PROJECT_IS_TOP_LEVEL})
+option(METAPREF_WERROR           "Developer builds: treat warnings as errors"                 OFF)
+option(METAPREF_SANITIZE         "Developer builds: AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(METAPREF_USE_BLAS         "Benchmarks/examples: route Eigen's products to an external BLAS (EIGEN_USE_BLAS)" OFF)
+
+find_package(Eigen3 REQUIRED NO_MODULE)   # version checked in code (metapref/metapref.hpp)
+
+add_library(metapref INTERFACE)
+add_library(metapref::metapref ALIAS metapref)
+target_include_directories(metapref INTERFACE
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_compile_features(metapref INTERFACE cxx_std_20)
+target_link_libraries(metapref INTERFACE Eigen3::Eigen)
+find_package(Threads REQUIRED)
+target_link_libraries(metapref INTERFACE Threads::Threads)
+
+# Developer-only flags: linked by our tests, examples and benchmarks, never exported.
+add_library(metapref_dev INTERFACE)
+target_compile_options(metapref_dev INTERFACE
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic>)
+if(METAPREF_WERROR)
+  target_compile_options(metapref_dev INTERFACE $<$<CXX_COMPILER_ID:GNU,Clang>:-Werror>)
+endif()
+if(METAPREF_SANITIZE)
+  target_compile_options(metapref_dev INTERFACE -fsanitize=address,undefined -fno-sanitize-recover=undefined
+    -fno-omit-frame-pointer -O1 -g)
+  target_link_options(metapref_dev INTERFACE -fsanitize=address,undefined)
+endif()
+if(METAPREF_USE_BLAS)
+  find_package(BLAS REQUIRED)
+  target_compile_definitions(metapref_dev INTERFACE EIGEN_USE_BLAS)
+  target_link_libraries(metapref_dev INTERFACE BLAS::BLAS)
+endif()
+
+if(PROJECT_IS_TOP_LEVEL)
+  include(CTest)
+endif()
+if(METAPREF_BUILD_TESTS AND BUILD_TESTING)
+  add_subdirectory(tests)
+endif()
+if(METAPREF_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(METAPREF_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
+
+if(METAPREF_INSTALL)
+  include(CMakePackageConfigHelpers)
+  set(METAPREF_CMAKE_DIR "${CMAKE_INSTALL_DATADIR}/cmake/metapref")
+  install(TARGETS metapref EXPORT metaprefTargets)
+  install(DIRECTORY include/ DESTINATION "${CMAKE_INSTALL_INCLUDEDIR}")
+  install(EXPORT metaprefTargets NAMESPACE metapref:: DESTINATION "${METAPREF_CMAKE_DIR}")
+  configure_package_config_file(cmake/metaprefConfig.cmake.in
+    "${PROJECT_BINARY_DIR}/metaprefConfig.cmake"
+    INSTALL_DESTINATION "${METAPREF_CMAKE_DIR}"
+    NO_SET_AND_CHECK_MACRO)
+  write_basic_package_version_file("${PROJECT_BINARY_DIR}/metaprefConfigVersion.cmake"
+    COMPATIBILITY SameMinorVersion
+    ARCH_INDEPENDENT)
+  install(FILES "${PROJECT_BINARY_DIR}/metaprefConfig.cmake"
+                "${PROJECT_BINARY_DIR}/metaprefConfigVersion.cmake"
+          DESTINATION "${METAPREF_CMAKE_DIR}")
+  install(FILES LICENSE DESTINATION "${CMAKE_INSTALL_DATADIR}/doc/metapref")
+  export(EXPORT metaprefTargets NAMESPACE metapref:: FILE "${PROJECT_BINARY_DIR}/metaprefTargets.cmake")
+endif()

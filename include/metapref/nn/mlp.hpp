@@ -1,0 +1,376 @@
+/**
+ * @file nn/mlp.hpp
+ * @brief A functional multilayer perceptron: forward, backward and the exact Hessian-vector
+ *        product (Pearlmutter's R-operator) on batches of rows.  MIT License.
+ *
+ * The network owns no parameters.  It describes the layout of one flat parameter vector
+ * theta = [W_0, b_0, W_1, b_1, ...] (W_l is in_l x out_l, column-major; b_l has out_l entries)
+ * and evaluates any such vector on a batch X of N rows (N x in_0, column-major):
+ *
+ *   A_{-1} = X,   Z_l = A_{l-1} W_l + 1 b_l^T,   A_l = f_l(Z_l),   Y = A_{L-1}
+ *
+ * with f_l the hidden activation for l < L-1 and the output activation for the last layer.
+ *
+ * Backward, for a scalar loss with dL/dY = G given:
+ *   dA_{L-1} = G,  dZ_l = f_l'(Z_l) . dA_l,  gW_l = A_{l-1}^T dZ_l,  gb_l = dZ_l^T 1,
+ *   dA_{l-1} = dZ_l W_l^T.
+ *
+ * Hessian-vector product (forward-over-reverse): for a direction v = [V_l, vb_l] apply the
+ * directional derivative R{.} = d/dr (.)(theta + r v) at r = 0 to both passes:
+ *   R{A_{-1}} = 0,  R{Z_l} = R{A_{l-1}} W_l + A_{l-1} V_l + 1 vb_l^T,  R{A_l} = f' . R{Z_l}
+ *   R{dA_{L-1}} = (d^2 L / dY^2) R{Y}            (supplied by the loss)
+ *   R{dZ_l} = f'' . R{Z_l} . dA_l + f' . R{dA_l}
+ *   (Hv)_{W_l} = R{A_{l-1}}^T dZ_l + A_{l-1}^T R{dZ_l},   (Hv)_{b_l} = R{dZ_l}^T 1
+ *   R{dA_{l-1}} = R{dZ_l} W_l^T + dZ_l V_l^T
+ * This is exact: no finite differences.
+ *
+ * @code
+ * @article{pearlmutter1994fast,
+ *   title={Fast exact multiplication by the Hessian}, author={Pearlmutter, Barak A},
+ *   journal={Neural Computation}, volume={6}, number={1}, pages={147--160}, year={1994}}
+ * @endcode
+ */
+#ifndef METAPREF_NN_MLP_HPP
+#define METAPREF_NN_MLP_HPP
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "metapref/core/check.hpp"
+#include "metapref/nn/activation.hpp"
+#include "metapref/nn/detail/buffer.hpp"
+
+namespace metapref::nn {
+
+//! One named parameter tensor inside a flat parameter vector.
+struct TensorInfo {
+  Eigen::Index offset = 0;  //!< first index in the flat vector
+  Eigen::Index rows = 0;    //!< rows (in_l for a weight, out_l for a bias)
+  Eigen::Index cols = 0;    //!< columns (out_l for a weight, 1 for a bias)
+  std::string name;         //!< "layer<l>.weight" or "layer<l>.bias"
+  Eigen::Index size() const { return rows * cols; }
+};
+
+/**
+ * Everything one evaluation of an Mlp keeps: layer outputs, backward and R-pass buffers.
+ * Sized on first use for a row count; later calls with at most as many rows allocate nothing.
+ */
+template <class S>
+class MlpWorkspace {
+ public:
+  using ConstMap = typename detail::Buffer<S>::ConstMap;
+  //! The network output Y (N x out) of the last forward().
+  ConstMap output() const { return a_.back().view(); }
+  //! The gradient with respect to the inputs of the last backward() that asked for it.
+  ConstMap inputGradient() const { return dx_.view(); }
+  //! Rows of the last evaluation.
+  Eigen::Index rows() const { return rows_; }
+
+ private:
+  template <class, class, class>
+  friend class Mlp;
+  Eigen::Index rows_ = 0;
+  bool backwardReady_ = false;
+  std::vector<detail::Buffer<S>> a_;    // A_l
+  std::vector<detail::Buffer<S>> dz_;   // dZ_l
+  std::vector<detail::Buffer<S>> da_;   // dA_l (kept only where f'' != 0)
+  std::vector<detail::Buffer<S>> ra_;   // R{A_l}
+  std::vector<detail::Buffer<S>> rz_;   // R{Z_l} (kept only where f'' != 0)
+  detail::Buffer<S> rdA_[2];            // R{dA}/R{dZ} ping-pong
+  detail::Buffer<S> dx_;                // dL/dX
+};
+
+/**
+ * A multilayer perceptron in_0 -> ... -> out with run-time layer sizes.
+ * @tparam Scalar float for speed, double for checks.
+ * @tparam HiddenAct activation of every hidden layer (ReLU, LeakyReLU, Tanh, Identity).
+ * @tparam OutputAct activation of the output layer.
+ */
+template <class Scalar_, class HiddenAct = LeakyReLU, class OutputAct = Tanh>
+class Mlp {
+ public:
+  using Scalar = Scalar_;
+  using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
+  using Workspace = MlpWorkspace<Scalar>;
+  using HiddenActivation = HiddenAct;
+  using OutputActivation = OutputAct;
+  using ConstMatrixRef = Eigen::Ref<const Matrix>;
+  using ConstVectorRef = Eigen::Ref<const Vector>;
+  using VectorRef = Eigen::Ref<Vector>;
+  using MatrixRef = Eigen::Ref<Matrix>;
+
+  /**
+   * @param sizes layer sizes {in, hidden..., out}, at least two, all positive
+   *              (the paper's reward net: {in, 256, 256, 256, 1}).
+   * @param hidden the hidden activation; @param output the output activation.
+   */
+  explicit Mlp(std::vector<Eigen::Index> sizes, HiddenAct hidden = {}, OutputAct output = {})
+      : sizes_(std::move(sizes)), hidden_(hidden), output_(output) {
+    constexpr std::string_view where = "metapref::nn::Mlp::Mlp()";
+    if (sizes_.size() < 2) detail::fail<DimensionError>(where, "number of layer sizes", ">= 2", sizes_.size());
+    for (std::size_t i = 0; i < sizes_.size(); ++i)
+      if (sizes_[i] <= 0)
+        detail::fail<DimensionError>(where, "layer size " + std::to_string(i), "> 0", sizes_[i]);
+    detail::validateActivation(hidden_);
+    detail::validateActivation(output_);
+    Eigen::Index off = 0;
+    for (std::size_t l = 0; l + 1 < sizes_.size(); ++l) {
+      const auto in = sizes_[l], out = sizes_[l + 1];
+      tensors_.push_back({off, in, out, "layer" + std::to_string(l) + ".weight"});
+      off += in * out;
+      tensors_.push_back({off, out, 1, "layer" + std::to_string(l) + ".bias"});
+      off += out;
+    }
+    numParams_ = off;
+  }
+
+  //! Layer sizes {in, hidden..., out}.
+  const std::vector<Eigen::Index>& sizes() const { return sizes_; }
+  //! Input width in_0.
+  Eigen::Index inputDim() const { return sizes_.front(); }
+  //! Output width.
+  Eigen::Index outputDim() const { return sizes_.back(); }
+  //! Number of affine layers L.
+  Eigen::Index numLayers() const { return static_cast<Eigen::Index>(sizes_.size()) - 1; }
+  //! Length of the flat parameter vector.
+  Eigen::Index numParams() const { return numParams_; }
+  //! The 2L parameter tensors in order W_0, b_0, W_1, b_1, ...
+  const std::vector<TensorInfo>& tensors() const { return tensors_; }
+  //! The hidden activation policy.
+  const HiddenAct& hiddenActivation() const { return hidden_; }
+  //! The output activation policy.
+  const OutputAct& outputActivation() const { return output_; }
+
+  //! View of W_l inside a flat parameter vector.
+  Eigen::Map<const Matrix> weight(const Scalar* theta, Eigen::Index l) const {
+    const auto& t = tensors_[static_cast<std::size_t>(2 * l)];
+    return Eigen::Map<const Matrix>(theta + t.offset, t.rows, t.cols);
+  }
+  //! View of b_l inside a flat parameter vector.
+  Eigen::Map<const Vector> bias(const Scalar* theta, Eigen::Index l) const {
+    const auto& t = tensors_[static_cast<std::size_t>(2 * l + 1)];
+    return Eigen::Map<const Vector>(theta + t.offset, t.rows);
+  }
+  //! Mutable view of W_l.
+  Eigen::Map<Matrix> weight(Scalar* theta, Eigen::Index l) const {
+    const auto& t = tensors_[static_cast<std::size_t>(2 * l)];
+    return Eigen::Map<Matrix>(theta + t.offset, t.rows, t.cols);
+  }
+  //! Mutable view of b_l.
+  Eigen::Map<Vector> bias(Scalar* theta, Eigen::Index l) const {
+    const auto& t = tensors_[static_cast<std::size_t>(2 * l + 1)];
+    return Eigen::Map<Vector>(theta + t.offset, t.rows);
+  }
+
+  /**
+   * Forward pass: Y = net(theta, X), readable as ws.output().
+   * @param theta flat parameters (numParams()); @param X N x inputDim() rows, N > 0.
+   */
+  void forward(const ConstVectorRef& theta, const ConstMatrixRef& X, Workspace& ws) const {
+    checkArgs("forward", theta, X);
+    forwardUnchecked(theta.data(), X, ws);
+  }
+
+  /**
+   * Backward pass after forward() with the same theta and X: writes dL/dtheta into grad, given
+   * G = dL/dY (N x outputDim()).  With dInputs set, ws.inputGradient() holds dL/dX.
+   */
+  void backward(const ConstVectorRef& theta, const ConstMatrixRef& X, const ConstMatrixRef& G,
+                VectorRef grad, Workspace& ws, bool dInputs = false) const {
+    checkArgs("backward", theta, X);
+    constexpr std::string_view where = "metapref::nn::Mlp::backward()";
+    detail::checkSize(where, "rows of `dLoss/dOutput`", X.rows(), G.rows());
+    detail::checkSize(where, "columns of `dLoss/dOutput`", outputDim(), G.cols());
+    detail::checkSize(where, "size of `grad`", numParams_, grad.size());
+    if (ws.rows_ != X.rows() || ws.a_.size() != tensors_.size() / 2)
+      detail::fail(where, "workspace state", "forward() on the same rows first", "a stale workspace");
+    backwardUnchecked(theta.data(), X, G, grad.data(), ws, dInputs);
+  }
+
+  /**
+   * Hessian-vector product of the loss after forward() and backward() with the same theta and X:
+   * hv = (d^2 L / dtheta^2) v.  `curvature(RY, RG)` must write RG = (d^2 L / dY^2) RY for an
+   * N x outputDim() direction RY of the output (the loss's own second derivative).
+   */
+  template <class Curvature>
+  void hessianVectorProduct(const ConstVectorRef& theta, const ConstMatrixRef& X,
+                            const ConstVectorRef& v, VectorRef hv, Workspace& ws,
+                            Curvature&& curvature) const {
+    checkArgs("hessianVectorProduct", theta, X);
+    constexpr std::string_view where = "metapref::nn::Mlp::hessianVectorProduct()";
+    detail::checkSize(where, "size of `v`", numParams_, v.size());
+    detail::checkSize(where, "size of `hv`", numParams_, hv.size());
+    if (!ws.backwardReady_ || ws.rows_ != X.rows())
+      detail::fail(where, "workspace state", "forward() and backward() on the same rows first",
+                   "a stale workspace");
+    hvpUnchecked(theta.data(), X, v.data(), hv.data(), ws, curvature);
+  }
+
+  // ---- unchecked kernels (callers that validated once: ensembles, meta-learners) ----
+
+  //! forward() without argument checks.
+  void forwardUnchecked(const Scalar* theta, const ConstMatrixRef& X, Workspace& ws) const {
+    const Eigen::Index L = numLayers(), N = X.rows();
+    prepare(ws, N);
+    for (Eigen::Index l = 0; l < L; ++l) {
+      auto Z = ws.a_[idx(l)].view();
+      if (l == 0)
+        Z.noalias() = X * weight(theta, 0);
+      else
+        Z.noalias() = ws.a_[idx(l - 1)].view() * weight(theta, l);
+      Z.rowwise() += bias(theta, l).transpose();
+      if (l + 1 < L)
+        hidden_.apply(Z.data(), Z.size());
+      else
+        output_.apply(Z.data(), Z.size());
+    }
+    ws.backwardReady_ = false;
+  }
+
+  //! backward() without argument checks.
+  void backwardUnchecked(const Scalar* theta, const ConstMatrixRef& X, const ConstMatrixRef& G,
+                         Scalar* grad, Workspace& ws, bool dInputs = false) const {
+    const Eigen::Index L = numLayers(), N = X.rows();
+    for (Eigen::Index l = L - 1; l >= 0; --l) {
+      const bool last = l + 1 == L;
+      auto dZ = ws.dz_[idx(l)].view();
+      const auto A = ws.a_[idx(l)].view();
+      if (last)
+        dZ = G;
+      else
+        dZ.noalias() = ws.dz_[idx(l + 1)].view() * weight(theta, l + 1).transpose();
+      if (curvatureAt(l)) {
+        ws.da_[idx(l)].reserve(N, sizes_[idx(l + 1)]);
+        ws.da_[idx(l)].view() = dZ;
+      }
+      if (last)
+        output_.multiplyDerivative(A.data(), dZ.data(), dZ.size());
+      else
+        hidden_.multiplyDerivative(A.data(), dZ.data(), dZ.size());
+      Eigen::Map<Matrix> gW(grad + tensors_[idx(2 * l)].offset, sizes_[idx(l)], sizes_[idx(l + 1)]);
+      Eigen::Map<Vector> gb(grad + tensors_[idx(2 * l + 1)].offset, sizes_[idx(l + 1)]);
+      if (l == 0)
+        gW.noalias() = X.transpose() * dZ;
+      else
+        gW.noalias() = ws.a_[idx(l - 1)].view().transpose() * dZ;
+      gb.noalias() = dZ.colwise().sum().transpose();
+    }
+    if (dInputs) {
+      ws.dx_.reserve(N, inputDim());
+      ws.dx_.view().noalias() = ws.dz_[0].view() * weight(theta, 0).transpose();
+    }
+    ws.backwardReady_ = true;
+  }
+
+  //! hessianVectorProduct() without argument checks.
+  template <class Curvature>
+  void hvpUnchecked(const Scalar* theta, const ConstMatrixRef& X, const Scalar* v, Scalar* hv,
+                    Workspace& ws, Curvature&& curvature) const {
+    const Eigen::Index L = numLayers(), N = X.rows();
+    // R-forward.
+    for (Eigen::Index l = 0; l < L; ++l) {
+      const auto out = sizes_[idx(l + 1)];
+      ws.ra_[idx(l)].reserve(N, out);
+      auto RZ = ws.ra_[idx(l)].view();
+      if (l == 0) {
+        RZ.noalias() = X * weight(v, 0);
+      } else {
+        RZ.noalias() = ws.ra_[idx(l - 1)].view() * weight(theta, l);
+        RZ.noalias() += ws.a_[idx(l - 1)].view() * weight(v, l);
+      }
+      RZ.rowwise() += bias(v, l).transpose();
+      if (curvatureAt(l)) {
+        ws.rz_[idx(l)].reserve(N, out);
+        ws.rz_[idx(l)].view() = RZ;
+      }
+      const auto A = ws.a_[idx(l)].view();
+      if (l + 1 < L)
+        hidden_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
+      else
+        output_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
+    }
+    // R{dA_{L-1}} from the loss curvature.
+    int cur = 0;
+    ws.rdA_[cur].reserve(N, outputDim());
+    {
+      auto RG = ws.rdA_[cur].view();
+      const auto RY = ws.ra_[idx(L - 1)].view();
+      curvature(RY, RG);
+    }
+    // R-backward.
+    for (Eigen::Index l = L - 1; l >= 0; --l) {
+      const bool last = l + 1 == L;
+      auto RdZ = ws.rdA_[cur].view();  // holds R{dA_l}; becomes R{dZ_l}
+      const auto A = ws.a_[idx(l)].view();
+      if (last)
+        output_.multiplyDerivative(A.data(), RdZ.data(), RdZ.size());
+      else
+        hidden_.multiplyDerivative(A.data(), RdZ.data(), RdZ.size());
+      if (curvatureAt(l)) {
+        const auto RZl = ws.rz_[idx(l)].view();
+        const auto dA = ws.da_[idx(l)].view();
+        if (last)
+          output_.addCurvature(A.data(), RZl.data(), dA.data(), RdZ.data(), RdZ.size());
+        else
+          hidden_.addCurvature(A.data(), RZl.data(), dA.data(), RdZ.data(), RdZ.size());
+      }
+      const auto dZ = ws.dz_[idx(l)].view();
+      Eigen::Map<Matrix> hW(hv + tensors_[idx(2 * l)].offset, sizes_[idx(l)], sizes_[idx(l + 1)]);
+      Eigen::Map<Vector> hb(hv + tensors_[idx(2 * l + 1)].offset, sizes_[idx(l + 1)]);
+      if (l == 0) {
+        hW.noalias() = X.transpose() * RdZ;
+      } else {
+        hW.noalias() = ws.ra_[idx(l - 1)].view().transpose() * dZ;
+        hW.noalias() += ws.a_[idx(l - 1)].view().transpose() * RdZ;
+      }
+      hb.noalias() = RdZ.colwise().sum().transpose();
+      if (l > 0) {
+        const int nxt = 1 - cur;
+        ws.rdA_[nxt].reserve(N, sizes_[idx(l)]);
+        auto RdA = ws.rdA_[nxt].view();
+        RdA.noalias() = RdZ * weight(theta, l).transpose();
+        RdA.noalias() += dZ * weight(v, l).transpose();
+        cur = nxt;
+      }
+    }
+  }
+
+ private:
+  static std::size_t idx(Eigen::Index i) { return static_cast<std::size_t>(i); }
+  bool curvatureAt(Eigen::Index l) const {
+    return l + 1 == numLayers() ? OutputAct::hasCurvature : HiddenAct::hasCurvature;
+  }
+  void checkArgs(const char* method, const ConstVectorRef& theta, const ConstMatrixRef& X) const {
+    const std::string where = std::string("metapref::nn::Mlp::") + method + "()";
+    detail::checkSize(where, "size of `theta`", numParams_, theta.size());
+    detail::checkPositive(where, "rows of `X`", X.rows());
+    detail::checkSize(where, "columns of `X`", inputDim(), X.cols());
+  }
+  void prepare(Workspace& ws, Eigen::Index N) const {
+    const auto L = idx(numLayers());
+    ws.a_.resize(L);
+    ws.dz_.resize(L);
+    ws.da_.resize(L);
+    ws.ra_.resize(L);
+    ws.rz_.resize(L);
+    for (std::size_t l = 0; l < L; ++l) {
+      ws.a_[l].reserve(N, sizes_[l + 1]);
+      ws.dz_[l].reserve(N, sizes_[l + 1]);
+    }
+    ws.rows_ = N;
+  }
+
+  std::vector<Eigen::Index> sizes_;
+  HiddenAct hidden_;
+  OutputAct output_;
+  std::vector<TensorInfo> tensors_;
+  Eigen::Index numParams_ = 0;
+};
+
+}  // namespace metapref::nn
+
+#endif
