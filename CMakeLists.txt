@@ -38,6 +38,8 @@ if(METAPREF_SANITIZE)
   target_link_options(metapref_dev INTERFACE -fsanitize=address,undefined)
 endif()
 if(METAPREF_USE_BLAS)
+  # Eigen's documented external-BLAS path for our own programs (benchmarks, examples): set
+  # BLA_VENDOR (OpenBLAS, FLAME for BLIS, ...) to choose the library.  Never on the exported target.
   find_package(BLAS REQUIRED)
   target_compile_definitions(metapref_dev INTERFACE EIGEN_USE_BLAS)
   target_link_libraries(metapref_dev INTERFACE BLAS::BLAS)

@@ -12,5 +12,8 @@ foreach(src IN LISTS _bench_sources)
   add_executable(${name} "${src}")
   target_link_libraries(${name} PRIVATE metapref::metapref metapref_dev benchmark::benchmark benchmark::benchmark_main)
   # Benchmarks only: the library itself never forces these on users.
-  target_compile_options(${name} PRIVATE -O3 $<$<BOOL:${METAPREF_HAVE_MARCH_NATIVE}>:-march=native>)
+  # GCC 12 reports -Wmaybe-uninitialized false positives inside its own avx512fintrin.h when
+  # Eigen is compiled with -march=native on AVX-512 machines; they are not in our code.
+  target_compile_options(${name} PRIVATE -O3 $<$<BOOL:${METAPREF_HAVE_MARCH_NATIVE}>:-march=native>
+    $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
 endforeach()

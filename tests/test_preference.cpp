@@ -172,6 +172,17 @@ void checkRewardModelDerivatives(const Model& model, const PreferenceBatch<doubl
   INFO("hvp relative error " << test::relativeError(hv, hvfd));
   CHECK(test::relativeError(hv, hvfd) < 1e-6);
   CHECK(std::abs(u.dot(hv) - v.dot(hu)) < 1e-9 * std::max(1.0, std::abs(u.dot(hv))));
+
+  // Row chunks (pairs split across chunks, both lanes used) give the same derivatives.
+  Model chunked = model;
+  chunked.setChunkRows(5);
+  typename Model::Workspace cws;
+  Eigen::VectorXd gc(model.numParams()), hvc(model.numParams());
+  CHECK(chunked.lossAndGradient(theta, batch, gc, cws) == Approx(loss).epsilon(1e-13));
+  chunked.hessianVectorProductAfterGradient(theta, batch, v, hvc, cws);
+  CHECK(cws.chunks > 2);
+  CHECK(test::relativeError(gc, g) < 1e-12);
+  CHECK(test::relativeError(hvc, hv) < 1e-12);
 }
 
 }  // namespace
@@ -247,12 +258,14 @@ TEST_CASE("RewardModel: same seed, bit-identical parameters and outputs; 1 and 2
   const auto cs = randomComparisons(8, 25, 39, 4, data, false);
   const auto batch = PreferenceBatch<float>::fromComparisons(cs);
   auto model = RewardModel<>::paper(43);
+  model.setChunkRows(90);  // 400 rows -> 5 chunks over 2 lanes
   Rng a(5), b(5);
   const Eigen::VectorXf ta = model.initialParameters(a), tb = model.initialParameters(b);
   REQUIRE((ta.array() == tb.array()).all());
   Eigen::VectorXf g1(model.numParams()), g2(model.numParams());
   const double l1 = model.lossAndGradient(ta, batch, g1);
   auto model2 = RewardModel<>::paper(43);
+  model2.setChunkRows(90);
   model2.setThreads(2);
   const double l2 = model2.lossAndGradient(tb, batch, g2);
   CHECK(l1 == l2);
@@ -260,6 +273,13 @@ TEST_CASE("RewardModel: same seed, bit-identical parameters and outputs; 1 and 2
   const Eigen::MatrixXf r1 = model.rewards(ta, batch.inputs()), r2 = model2.rewards(tb, batch.inputs());
   CHECK((r1.array() == r2.array()).all());
   CHECK(r1.cwiseAbs().maxCoeff() <= 1.0f);  // tanh output
+  Eigen::VectorXf v = Eigen::VectorXf::Ones(model.numParams()), h1(model.numParams()), h2(model.numParams());
+  RewardModel<>::Workspace w1, w2;
+  model.lossAndGradient(ta, batch, g1, w1);
+  model2.lossAndGradient(tb, batch, g2, w2);
+  model.hessianVectorProductAfterGradient(ta, batch, v, h1, w1);
+  model2.hessianVectorProductAfterGradient(tb, batch, v, h2, w2);
+  CHECK((h1.array() == h2.array()).all());
 }
 
 TEST_CASE("RewardModel: bad input throws clear errors", "[preference][errors]") {

@@ -66,6 +66,8 @@ class MlpWorkspace {
   ConstMap output() const { return a_.back().view(); }
   //! The gradient with respect to the inputs of the last backward() that asked for it.
   ConstMap inputGradient() const { return dx_.view(); }
+  //! R{Y} of the last R-forward pass (Hessian-vector product).
+  ConstMap rOutput() const { return ra_.back().view(); }
   //! Rows of the last evaluation.
   Eigen::Index rows() const { return rows_; }
 
@@ -231,9 +233,12 @@ class Mlp {
     ws.backwardReady_ = false;
   }
 
-  //! backward() without argument checks.
+  /**
+   * backward() without argument checks.  With `accumulate` the gradient is added to grad
+   * (grad += dL/dtheta) instead of written: row chunks of one batch sum into one buffer.
+   */
   void backwardUnchecked(const Scalar* theta, const ConstMatrixRef& X, const ConstMatrixRef& G,
-                         Scalar* grad, Workspace& ws, bool dInputs = false) const {
+                         Scalar* grad, Workspace& ws, bool dInputs = false, bool accumulate = false) const {
     const Eigen::Index L = numLayers(), N = X.rows();
     for (Eigen::Index l = L - 1; l >= 0; --l) {
       const bool last = l + 1 == L;
@@ -253,11 +258,19 @@ class Mlp {
         hidden_.multiplyDerivative(A.data(), dZ.data(), dZ.size());
       Eigen::Map<Matrix> gW(grad + tensors_[idx(2 * l)].offset, sizes_[idx(l)], sizes_[idx(l + 1)]);
       Eigen::Map<Vector> gb(grad + tensors_[idx(2 * l + 1)].offset, sizes_[idx(l + 1)]);
-      if (l == 0)
-        gW.noalias() = X.transpose() * dZ;
-      else
-        gW.noalias() = ws.a_[idx(l - 1)].view().transpose() * dZ;
-      gb.noalias() = dZ.colwise().sum().transpose();
+      if (accumulate) {
+        if (l == 0)
+          gW.noalias() += X.transpose() * dZ;
+        else
+          gW.noalias() += ws.a_[idx(l - 1)].view().transpose() * dZ;
+        gb.noalias() += dZ.colwise().sum().transpose();
+      } else {
+        if (l == 0)
+          gW.noalias() = X.transpose() * dZ;
+        else
+          gW.noalias() = ws.a_[idx(l - 1)].view().transpose() * dZ;
+        gb.noalias() = dZ.colwise().sum().transpose();
+      }
     }
     if (dInputs) {
       ws.dx_.reserve(N, inputDim());
@@ -266,12 +279,29 @@ class Mlp {
     ws.backwardReady_ = true;
   }
 
-  //! hessianVectorProduct() without argument checks.
+  //! hessianVectorProduct() without argument checks; `accumulate` adds into hv.
   template <class Curvature>
   void hvpUnchecked(const Scalar* theta, const ConstMatrixRef& X, const Scalar* v, Scalar* hv,
-                    Workspace& ws, Curvature&& curvature) const {
+                    Workspace& ws, Curvature&& curvature, bool accumulate = false) const {
+    rForwardUnchecked(theta, X, v, ws);
+    const Eigen::Index N = X.rows();
+    ws.rdA_[0].reserve(N, outputDim());
+    {
+      auto RG = ws.rdA_[0].view();
+      const auto RY = ws.ra_[idx(numLayers() - 1)].view();
+      curvature(RY, RG);
+    }
+    rBackwardInPlace(theta, X, v, hv, ws, accumulate);
+  }
+
+  /**
+   * First half of a Hessian-vector product, after forward() and backward() on the same rows:
+   * the R-forward pass, leaving R{Y} in ws.rOutput().  For losses that couple rows held in
+   * different workspaces (row chunks), compute R{dL/dY} from every chunk's R{Y}, then call
+   * rBackwardUnchecked() per chunk.
+   */
+  void rForwardUnchecked(const Scalar* theta, const ConstMatrixRef& X, const Scalar* v, Workspace& ws) const {
     const Eigen::Index L = numLayers(), N = X.rows();
-    // R-forward.
     for (Eigen::Index l = 0; l < L; ++l) {
       const auto out = sizes_[idx(l + 1)];
       ws.ra_[idx(l)].reserve(N, out);
@@ -293,15 +323,25 @@ class Mlp {
       else
         output_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
     }
-    // R{dA_{L-1}} from the loss curvature.
+  }
+
+  /**
+   * Second half of a Hessian-vector product: the R-backward pass from RG = R{dL/dY}
+   * (N x outputDim()), writing (or with `accumulate` adding) H v into hv.
+   */
+  void rBackwardUnchecked(const Scalar* theta, const ConstMatrixRef& X, const Scalar* v, const ConstMatrixRef& RG,
+                          Scalar* hv, Workspace& ws, bool accumulate = false) const {
+    ws.rdA_[0].reserve(X.rows(), outputDim());
+    ws.rdA_[0].view() = RG;
+    rBackwardInPlace(theta, X, v, hv, ws, accumulate);
+  }
+
+ private:
+  // R-backward from R{dA_{L-1}} held in ws.rdA_[0].
+  void rBackwardInPlace(const Scalar* theta, const ConstMatrixRef& X, const Scalar* v, Scalar* hv, Workspace& ws,
+                        bool accumulate) const {
+    const Eigen::Index L = numLayers(), N = X.rows();
     int cur = 0;
-    ws.rdA_[cur].reserve(N, outputDim());
-    {
-      auto RG = ws.rdA_[cur].view();
-      const auto RY = ws.ra_[idx(L - 1)].view();
-      curvature(RY, RG);
-    }
-    // R-backward.
     for (Eigen::Index l = L - 1; l >= 0; --l) {
       const bool last = l + 1 == L;
       auto RdZ = ws.rdA_[cur].view();  // holds R{dA_l}; becomes R{dZ_l}
@@ -321,13 +361,17 @@ class Mlp {
       const auto dZ = ws.dz_[idx(l)].view();
       Eigen::Map<Matrix> hW(hv + tensors_[idx(2 * l)].offset, sizes_[idx(l)], sizes_[idx(l + 1)]);
       Eigen::Map<Vector> hb(hv + tensors_[idx(2 * l + 1)].offset, sizes_[idx(l + 1)]);
+      if (!accumulate) {
+        hW.setZero();
+        hb.setZero();
+      }
       if (l == 0) {
-        hW.noalias() = X.transpose() * RdZ;
+        hW.noalias() += X.transpose() * RdZ;
       } else {
-        hW.noalias() = ws.ra_[idx(l - 1)].view().transpose() * dZ;
+        hW.noalias() += ws.ra_[idx(l - 1)].view().transpose() * dZ;
         hW.noalias() += ws.a_[idx(l - 1)].view().transpose() * RdZ;
       }
-      hb.noalias() = RdZ.colwise().sum().transpose();
+      hb.noalias() += RdZ.colwise().sum().transpose();
       if (l > 0) {
         const int nxt = 1 - cur;
         ws.rdA_[nxt].reserve(N, sizes_[idx(l)]);
@@ -339,7 +383,6 @@ class Mlp {
     }
   }
 
- private:
   static std::size_t idx(Eigen::Index i) { return static_cast<std::size_t>(i); }
   bool curvatureAt(Eigen::Index l) const {
     return l + 1 == numLayers() ? OutputAct::hasCurvature : HiddenAct::hasCurvature;

@@ -68,13 +68,23 @@ class RewardModel {
   using ConstVectorRef = Eigen::Ref<const Vector>;
   using VectorRef = Eigen::Ref<Vector>;
 
-  //! Every intermediate of an evaluation.
+  /**
+   * Every intermediate of an evaluation.  Rows are cut into chunks of about chunkRows() rows;
+   * each (member, chunk) keeps its own network workspace, so a Hessian-vector product can reuse
+   * the passes of the preceding gradient.
+   */
   struct Workspace {
-    typename nn::Ensemble<NetType>::Workspace ensemble;
-    std::vector<LikelihoodWorkspace> likelihood;
+    std::vector<typename NetType::Workspace> chunk;  //!< (member e, chunk c) at e * chunks + c
+    std::vector<LikelihoodWorkspace> likelihood;     //!< per member
+    Matrix rewards;    //!< rows x E: per-step rewards of the last forward pass
     Matrix dRewards;   //!< rows x E: dL/dr per member
-    Matrix rRewards;   //!< rows x E scratch
+    Matrix rRewards;   //!< rows x E: R{r}, the directional derivative of the rewards
+    Matrix rdRewards;  //!< rows x E: R{dL/dr} = (d^2 L / dr^2) R{r}
+    Matrix laneSums;   //!< P x (E lanes): per-lane partial gradients or products
     Eigen::VectorXd memberLoss;  //!< E: each member's loss from the last evaluation
+    Eigen::Index rows = 0;       //!< rows of the last evaluation
+    Eigen::Index chunks = 0;     //!< chunks of the last evaluation
+    bool gradientReady = false;  //!< a gradient pass on `rows` rows is held
   };
 
   /**
@@ -100,8 +110,20 @@ class RewardModel {
   Eigen::Index members() const { return ensemble_.members(); }        //!< E
   Eigen::Index numParams() const { return ensemble_.numParams(); }    //!< length of theta
   Eigen::Index inputDim() const { return net().inputDim(); }          //!< obs_dim + act_dim
-  void setThreads(int t) { ensemble_.setThreads(t); }                 //!< member-parallel threads
+  //! Worker threads (work items are (member, lane) pairs; results do not depend on the count).
+  void setThreads(int t) { ensemble_.setThreads(t); }
   int threads() const { return ensemble_.threads(); }
+  /**
+   * Target rows per chunk (default 400): a batch of N rows is cut into ceil(N / chunkRows)
+   * nearly equal chunks, whatever the thread count.  Smaller chunks keep every intermediate in
+   * cache; the chunking is part of the arithmetic (sums run chunk by chunk), so changing it may
+   * change results in the last bits, while changing threads() never does.
+   */
+  void setChunkRows(Eigen::Index n) {
+    if (n < 1) detail::fail("metapref::RewardModel::setChunkRows()", "chunk rows", ">= 1", n);
+    chunkRows_ = n;
+  }
+  Eigen::Index chunkRows() const { return chunkRows_; }
 
   //! Fresh parameters from a seeded initialiser (default U(+-1/sqrt(fan_in))).
   template <class Init = nn::UniformFanIn>
@@ -115,8 +137,14 @@ class RewardModel {
   void rewards(const ConstVectorRef& theta, const Eigen::Ref<const Matrix>& X, Eigen::Ref<Matrix> out,
                Workspace& ws) const {
     checkTheta("rewards", theta);
-    detail::checkFinite("metapref::RewardModel::rewards()", "inputs", X);
-    ensemble_.predict(theta, X, out, ws.ensemble);
+    constexpr std::string_view where = "metapref::RewardModel::rewards()";
+    detail::checkPositive(where, "rows of `X`", X.rows());
+    detail::checkSize(where, "columns of `X`", inputDim(), X.cols());
+    detail::checkSize(where, "rows of `out`", X.rows(), out.rows());
+    detail::checkSize(where, "columns of `out`", members(), out.cols());
+    detail::checkFinite(where, "inputs", X);
+    forwardUnchecked(theta.data(), X, ws);
+    out = ws.rewards;
   }
   //! Convenience: N x E rewards (allocates).
   Matrix rewards(const ConstVectorRef& theta, const Eigen::Ref<const Matrix>& X) const {
@@ -185,7 +213,7 @@ class RewardModel {
     constexpr std::string_view where = "metapref::RewardModel::hessianVectorProductAfterGradient()";
     detail::checkSize(where, "size of `v`", numParams(), v.size());
     detail::checkSize(where, "size of `hv`", numParams(), hv.size());
-    if (static_cast<Eigen::Index>(ws.likelihood.size()) != members() || ws.dRewards.rows() != batch.rows())
+    if (!ws.gradientReady || ws.rows != batch.rows())
       detail::fail(where, "workspace state", "lossAndGradient() on the same batch first", "a stale workspace");
     hvpUnchecked(theta.data(), batch, v.data(), hv.data(), ws);
   }
@@ -196,9 +224,9 @@ class RewardModel {
   Matrix probabilities(const ConstVectorRef& theta, const Batch& batch, Workspace& ws) const {
     checkBatch("probabilities", theta, batch, false);
     Matrix out(batch.pairs(), members());
-    ensemble_.forward(theta, batch.inputs(), ws.ensemble);
+    forwardUnchecked(theta.data(), batch.inputs(), ws);
     for (Eigen::Index e = 0; e < members(); ++e) {
-      const auto r = ws.ensemble.members[static_cast<std::size_t>(e)].output();
+      const auto r = ws.rewards.col(e);
       for (Eigen::Index b = 0; b < batch.pairs(); ++b)
         out(b, e) = static_cast<Scalar>(likelihood_.probabilitySecond(
             detail::segmentReturn(batch, r.data(), b, true) - detail::segmentReturn(batch, r.data(), b, false)));
@@ -219,7 +247,7 @@ class RewardModel {
     checkBatch("accuracy", theta, batch, false);
     const Eigen::Index n = batch.decisiveCount();
     if (n == 0) detail::fail<DimensionError>("metapref::RewardModel::accuracy()", "decisive pairs in the batch", "> 0", 0);
-    ensemble_.forward(theta, batch.inputs(), ws.ensemble);
+    forwardUnchecked(theta.data(), batch.inputs(), ws);
     return accuracyFromForward(batch, ws);
   }
   PreferenceAccuracy accuracy(const ConstVectorRef& theta, const Batch& batch) const {
@@ -239,7 +267,7 @@ class RewardModel {
     if (acc.counted == 0) return acc;
     Eigen::VectorXd meanLogit = Eigen::VectorXd::Zero(B);
     for (Eigen::Index e = 0; e < E; ++e) {
-      const auto r = ws.ensemble.members[static_cast<std::size_t>(e)].output();
+      const auto r = ws.rewards.col(e);
       for (Eigen::Index b = 0; b < B; ++b) {
         const double z = detail::segmentReturn(batch, r.data(), b, true) - detail::segmentReturn(batch, r.data(), b, false);
         meanLogit(b) += z / static_cast<double>(E);
@@ -262,30 +290,63 @@ class RewardModel {
 
   // ---- unchecked kernels for meta-learners that validated their inputs once ----
 
-  //! lossAndGradient() without checks; member losses in ws.memberLoss.
-  void lossAndGradientUnchecked(const Scalar* theta, const Batch& batch, Scalar* grad, Workspace& ws) const {
-    prepare(ws, batch);
+  /**
+   * Forward pass of every member on X without checks: ws.rewards = r (rows x E).
+   * Work items are (member, lane); lane l runs chunks l, l + kLanes, ... in order.
+   */
+  void forwardUnchecked(const Scalar* theta, const Eigen::Ref<const Matrix>& X, Workspace& ws) const {
+    prepare(ws, X.rows());
     const auto& net = ensemble_.net();
     const Eigen::Index P = net.numParams();
-    parallelFor(static_cast<int>(members()), threads(), [&](int ei) {
-      const auto e = static_cast<std::size_t>(ei);
-      auto& mws = ws.ensemble.members[e];
-      net.forwardUnchecked(theta + ei * P, batch.inputs(), mws);
-      ws.memberLoss(ei) = likelihood_.evaluate(batch, mws.output().data(), ws.dRewards.col(ei).data(), ws.likelihood[e]);
-      net.backwardUnchecked(theta + ei * P, batch.inputs(), ws.dRewards.col(ei), grad + ei * P, mws);
+    forEachItem(ws, [&](Eigen::Index e, Eigen::Index c, Eigen::Index r0, Eigen::Index n) {
+      auto& cws = ws.chunk[static_cast<std::size_t>(e * ws.chunks + c)];
+      net.forwardUnchecked(theta + e * P, X.middleRows(r0, n), cws);
+      ws.rewards.col(e).segment(r0, n) = cws.output().col(0);
     });
   }
+
+  //! lossAndGradient() without checks; member losses in ws.memberLoss.
+  void lossAndGradientUnchecked(const Scalar* theta, const Batch& batch, Scalar* grad, Workspace& ws) const {
+    forwardUnchecked(theta, batch.inputs(), ws);
+    for (Eigen::Index e = 0; e < members(); ++e) {
+      const auto u = static_cast<std::size_t>(e);
+      ws.memberLoss(e) = likelihood_.evaluate(batch, ws.rewards.col(e).data(), ws.dRewards.col(e).data(), ws.likelihood[u]);
+    }
+    const auto& net = ensemble_.net();
+    const Eigen::Index P = net.numParams();
+    const auto& X = batch.inputs();
+    forEachItem(ws, [&](Eigen::Index e, Eigen::Index c, Eigen::Index r0, Eigen::Index n) {
+      auto& cws = ws.chunk[static_cast<std::size_t>(e * ws.chunks + c)];
+      const Eigen::Index lane = c % kLanes;
+      net.backwardUnchecked(theta + e * P, X.middleRows(r0, n), ws.dRewards.col(e).segment(r0, n),
+                            ws.laneSums.col(e * kLanes + lane).data(), cws, false, c >= kLanes);
+    });
+    reduceLanes(ws, grad);
+    ws.gradientReady = true;
+  }
+
   //! hessianVectorProductAfterGradient() without checks.
   void hvpUnchecked(const Scalar* theta, const Batch& batch, const Scalar* v, Scalar* hv, Workspace& ws) const {
     const auto& net = ensemble_.net();
     const Eigen::Index P = net.numParams();
-    parallelFor(static_cast<int>(members()), threads(), [&](int ei) {
-      const auto e = static_cast<std::size_t>(ei);
-      net.hvpUnchecked(theta + ei * P, batch.inputs(), v + ei * P, hv + ei * P, ws.ensemble.members[e],
-                       [&](const auto& RY, auto& RG) {
-                         likelihood_.curvature(batch, ws.likelihood[e], RY.data(), RG.data());
-                       });
+    const auto& X = batch.inputs();
+    // The likelihood's curvature couples the two segments of a pair, which may lie in different
+    // chunks: R-forward every chunk, apply the curvature per member, then R-backward.
+    forEachItem(ws, [&](Eigen::Index e, Eigen::Index c, Eigen::Index r0, Eigen::Index n) {
+      auto& cws = ws.chunk[static_cast<std::size_t>(e * ws.chunks + c)];
+      net.rForwardUnchecked(theta + e * P, X.middleRows(r0, n), v + e * P, cws);
+      ws.rRewards.col(e).segment(r0, n) = cws.rOutput().col(0);
     });
+    for (Eigen::Index e = 0; e < members(); ++e)
+      likelihood_.curvature(batch, ws.likelihood[static_cast<std::size_t>(e)], ws.rRewards.col(e).data(),
+                            ws.rdRewards.col(e).data());
+    forEachItem(ws, [&](Eigen::Index e, Eigen::Index c, Eigen::Index r0, Eigen::Index n) {
+      auto& cws = ws.chunk[static_cast<std::size_t>(e * ws.chunks + c)];
+      const Eigen::Index lane = c % kLanes;
+      net.rBackwardUnchecked(theta + e * P, X.middleRows(r0, n), v + e * P, ws.rdRewards.col(e).segment(r0, n),
+                             ws.laneSums.col(e * kLanes + lane).data(), cws, c >= kLanes);
+    });
+    reduceLanes(ws, hv);
   }
   //! The sum of ws.memberLoss in member order.
   double sumMemberLosses(const Workspace& ws) const {
@@ -295,21 +356,55 @@ class RewardModel {
   }
 
  private:
-  void prepare(Workspace& ws, const Batch& batch) const {
-    ensemble_.prepare(ws.ensemble);
-    ws.likelihood.resize(static_cast<std::size_t>(members()));
-    if (ws.dRewards.rows() != batch.rows() || ws.dRewards.cols() != members())
-      ws.dRewards.resize(batch.rows(), members());
-    if (ws.memberLoss.size() != members()) ws.memberLoss.resize(members());
+  static constexpr Eigen::Index kLanes = 2;  //!< fixed partial-sum lanes per member
+
+  void prepare(Workspace& ws, Eigen::Index rows) const {
+    const Eigen::Index E = members();
+    const Eigen::Index chunks = std::max<Eigen::Index>(1, (rows + chunkRows_ - 1) / chunkRows_);
+    if (ws.rows != rows || ws.chunks != chunks || ws.rewards.cols() != E) {
+      ws.chunk.resize(static_cast<std::size_t>(E * chunks));
+      ws.rewards.resize(rows, E);
+      ws.dRewards.resize(rows, E);
+      ws.rRewards.resize(rows, E);
+      ws.rdRewards.resize(rows, E);
+      ws.rows = rows;
+      ws.chunks = chunks;
+    }
+    if (ws.laneSums.rows() != ensemble_.net().numParams() || ws.laneSums.cols() != E * kLanes)
+      ws.laneSums.resize(ensemble_.net().numParams(), E * kLanes);
+    ws.likelihood.resize(static_cast<std::size_t>(E));
+    if (ws.memberLoss.size() != E) ws.memberLoss.resize(E);
+    ws.gradientReady = false;
+  }
+  //! Runs fn(member, chunk, firstRow, rows) over every chunk: items (member, lane) in parallel.
+  template <class Fn>
+  void forEachItem(const Workspace& ws, Fn&& fn) const {
+    const Eigen::Index E = members(), C = ws.chunks, N = ws.rows;
+    const Eigen::Index lanes = std::min(kLanes, C);
+    parallelFor(static_cast<int>(E * lanes), threads(), [&](int item) {
+      const Eigen::Index e = item / lanes, lane = item % lanes;
+      for (Eigen::Index c = lane; c < C; c += kLanes) {
+        const Eigen::Index r0 = N * c / C, r1 = N * (c + 1) / C;
+        fn(e, c, r0, r1 - r0);
+      }
+    });
+  }
+  //! out (E P) = sum of the lanes of each member, in lane order.
+  void reduceLanes(const Workspace& ws, Scalar* out) const {
+    const Eigen::Index P = ensemble_.net().numParams();
+    for (Eigen::Index e = 0; e < members(); ++e) {
+      Eigen::Map<Vector> o(out + e * P, P);
+      if (ws.chunks >= kLanes)
+        o.noalias() = ws.laneSums.col(e * kLanes) + ws.laneSums.col(e * kLanes + 1);
+      else
+        o = ws.laneSums.col(e * kLanes);
+    }
   }
   void forwardAndLikelihood(const ConstVectorRef& theta, const Batch& batch, Workspace& ws) const {
-    prepare(ws, batch);
-    ensemble_.forward(theta, batch.inputs(), ws.ensemble);
-    for (Eigen::Index e = 0; e < members(); ++e) {
-      const auto u = static_cast<std::size_t>(e);
-      ws.memberLoss(e) = likelihood_.evaluate(batch, ws.ensemble.members[u].output().data(), ws.dRewards.col(e).data(),
-                                              ws.likelihood[u]);
-    }
+    forwardUnchecked(theta.data(), batch.inputs(), ws);
+    for (Eigen::Index e = 0; e < members(); ++e)
+      ws.memberLoss(e) = likelihood_.evaluate(batch, ws.rewards.col(e).data(), ws.dRewards.col(e).data(),
+                                              ws.likelihood[static_cast<std::size_t>(e)]);
   }
   void checkTheta(const char* method, const ConstVectorRef& theta) const {
     const std::string where = std::string("metapref::RewardModel::") + method + "()";
@@ -327,6 +422,7 @@ class RewardModel {
 
   nn::Ensemble<NetType> ensemble_;
   LikelihoodType likelihood_;
+  Eigen::Index chunkRows_ = 400;
 };
 
 }  // namespace metapref
