@@ -224,11 +224,10 @@ class Mlp {
         Z.noalias() = X * weight(theta, 0);
       else
         Z.noalias() = ws.a_[idx(l - 1)].view() * weight(theta, l);
-      Z.rowwise() += bias(theta, l).transpose();
       if (l + 1 < L)
-        hidden_.apply(Z.data(), Z.size());
+        addBiasAndActivate(hidden_, Z.data(), bias(theta, l).data(), N, Z.cols());
       else
-        output_.apply(Z.data(), Z.size());
+        addBiasAndActivate(output_, Z.data(), bias(theta, l).data(), N, Z.cols());
     }
     ws.backwardReady_ = false;
   }
@@ -252,24 +251,23 @@ class Mlp {
         ws.da_[idx(l)].reserve(N, sizes_[idx(l + 1)]);
         ws.da_[idx(l)].view() = dZ;
       }
-      if (last)
-        output_.multiplyDerivative(A.data(), dZ.data(), dZ.size());
-      else
-        hidden_.multiplyDerivative(A.data(), dZ.data(), dZ.size());
       Eigen::Map<Matrix> gW(grad + tensors_[idx(2 * l)].offset, sizes_[idx(l)], sizes_[idx(l + 1)]);
       Eigen::Map<Vector> gb(grad + tensors_[idx(2 * l + 1)].offset, sizes_[idx(l + 1)]);
+      // dZ = f'(Z) . dA and gb (+)= dZ^T 1, column by column while the column is in cache.
+      if (last)
+        multiplyDerivativeAndSum(output_, A.data(), dZ.data(), gb.data(), N, dZ.cols(), accumulate);
+      else
+        multiplyDerivativeAndSum(hidden_, A.data(), dZ.data(), gb.data(), N, dZ.cols(), accumulate);
       if (accumulate) {
         if (l == 0)
           gW.noalias() += X.transpose() * dZ;
         else
           gW.noalias() += ws.a_[idx(l - 1)].view().transpose() * dZ;
-        gb.noalias() += dZ.colwise().sum().transpose();
       } else {
         if (l == 0)
           gW.noalias() = X.transpose() * dZ;
         else
           gW.noalias() = ws.a_[idx(l - 1)].view().transpose() * dZ;
-        gb.noalias() = dZ.colwise().sum().transpose();
       }
     }
     if (dInputs) {
@@ -384,6 +382,27 @@ class Mlp {
   }
 
   static std::size_t idx(Eigen::Index i) { return static_cast<std::size_t>(i); }
+  // z_ij <- f(z_ij + b_j), one column at a time (the column stays in L1 between the two steps).
+  template <class Act>
+  static void addBiasAndActivate(const Act& act, Scalar* z, const Scalar* b, Eigen::Index rows, Eigen::Index cols) {
+    for (Eigen::Index j = 0; j < cols; ++j) {
+      Scalar* col = z + j * rows;
+      const Scalar bj = b[j];
+      for (Eigen::Index i = 0; i < rows; ++i) col[i] += bj;
+      act.apply(col, rows);
+    }
+  }
+  // g_ij <- f'(z_ij) g_ij and s_j (+)= sum_i g_ij, one column at a time.
+  template <class Act>
+  static void multiplyDerivativeAndSum(const Act& act, const Scalar* a, Scalar* g, Scalar* s, Eigen::Index rows,
+                                       Eigen::Index cols, bool accumulate) {
+    for (Eigen::Index j = 0; j < cols; ++j) {
+      Scalar* col = g + j * rows;
+      act.multiplyDerivative(a + j * rows, col, rows);
+      const Scalar sum = Eigen::Map<const Vector>(col, rows).sum();
+      s[j] = accumulate ? s[j] + sum : sum;
+    }
+  }
   bool curvatureAt(Eigen::Index l) const {
     return l + 1 == numLayers() ? OutputAct::hasCurvature : HiddenAct::hasCurvature;
   }
