@@ -548,7 +548,13 @@ TEST_CASE("Tasks: compare, print and serialize; families list 16/2, 16/2, 12/1 t
   CHECK(pm.train.size() == 16);
   CHECK(pm.validation.size() == 2);
   CHECK(pm.evaluation == Task{-0.75, 0.8});
-  CHECK(pm.all().size() == 19);
+  CHECK(pm.all().size() == 18);  // the evaluation goal is also a validation goal
+  CHECK(pm.role(pm.all()[16]) == "validation");
+  CHECK(pm.role(Task{1, 0}) == "train");
+  CHECK(pm.role(Task{0.1, 0}).empty());
+  const TaskFamily rf = makeTaskFamily("reacher");
+  CHECK(rf.all().size() == 14);
+  CHECK(rf.role(rf.all().back()) == "evaluation");
   for (std::size_t i = 0; i < pm.train.size(); ++i)
     for (std::size_t j = i + 1; j < pm.train.size(); ++j) CHECK_FALSE(pm.train[i] == pm.train[j]);
   CHECK(makeTaskFamily("point_mass_barrier").validation.size() == 2);

@@ -126,12 +126,30 @@ struct TaskFamily {
   std::vector<Task> validation;  //!< held-out tasks for model selection
   Task evaluation;               //!< the paper's evaluation task
 
-  //! train, then validation, then the evaluation task (the order datasets use).
+  /**
+   * Every distinct task: train, then validation, then the evaluation task, each listed once
+   * (the point mass's evaluation goal is also one of its validation goals).  Datasets use this
+   * order.
+   */
   std::vector<Task> all() const {
-    std::vector<Task> out = train;
-    out.insert(out.end(), validation.begin(), validation.end());
-    out.push_back(evaluation);
+    std::vector<Task> out;
+    auto add = [&](const Task& t) {
+      for (const Task& u : out)
+        if (u == t) return;
+      out.push_back(t);
+    };
+    for (const Task& t : train) add(t);
+    for (const Task& t : validation) add(t);
+    add(evaluation);
     return out;
+  }
+  //! "train", "validation" or "evaluation": the first list that holds `t` ("" if none).
+  std::string role(const Task& t) const {
+    for (const Task& u : train)
+      if (u == t) return "train";
+    for (const Task& u : validation)
+      if (u == t) return "validation";
+    return t == evaluation ? "evaluation" : "";
   }
 };
 
