@@ -1,0 +1,256 @@
+/**
+ * @file meta/checkpoint.hpp
+ * @brief The meta-learning checkpoint: initial parameters, inner learning rates (with their
+ *        policy), the architecture and the outer optimiser's state in one versioned binary file.
+ *        MIT License.
+ *
+ * Layout (little-endian), format version 1:
+ *   magic "MPMETACK" (8 bytes), u32 version, u64 total file size,
+ *   string scalar ("float" / "double"), u32 sizeof(scalar),
+ *   u32 n, i64 layer sizes[n], string hidden activation, f64 its slope (LeakyReLU, else 0),
+ *   string output activation, f64 its slope, i64 ensemble size E, string likelihood,
+ *   string learner, string inner-rate policy, u8 positive rates, i32 inner steps K,
+ *   i64 outer steps taken, i64 |theta|, theta, i64 |rates|, raw rates, Adam state,
+ *   u32 CRC-32 of everything before it.
+ * Files are written with writeFileAtomically().  Reading parses the whole file into a
+ * temporary MetaCheckpoint; callers commit it only after every check passed.
+ */
+#ifndef METAPREF_META_CHECKPOINT_HPP
+#define METAPREF_META_CHECKPOINT_HPP
+
+#include <cstdint>
+#include <cstring>
+#include <filesystem>
+#include <sstream>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "metapref/core/check.hpp"
+#include "metapref/core/errors.hpp"
+#include "metapref/core/file.hpp"
+#include "metapref/nn/optimizer.hpp"
+
+namespace metapref {
+
+//! The current checkpoint format version.
+inline constexpr std::uint32_t metaCheckpointVersion = 1;
+
+namespace detail {
+inline constexpr char metaCheckpointMagic[9] = "MPMETACK";
+
+template <class S>
+std::string scalarName() {
+  if constexpr (std::is_same_v<S, float>)
+    return "float";
+  else if constexpr (std::is_same_v<S, double>)
+    return "double";
+  else
+    return "scalar" + std::to_string(sizeof(S));
+}
+template <class A>
+double activationSlope(const A& a) {
+  if constexpr (requires { a.slope; })
+    return a.slope;
+  else
+    return 0.0;
+}
+template <class T>
+std::string nameOf(const T& t) {
+  if constexpr (requires { t.name(); })
+    return std::string(t.name());
+  else
+    return "unnamed";
+}
+}  // namespace detail
+
+//! What a checkpoint says about the reward model it belongs to.
+struct ModelArchitecture {
+  std::vector<std::int64_t> sizes;  //!< layer sizes {in, hidden..., out}
+  std::string hidden;               //!< hidden activation name
+  double hiddenSlope = 0.0;         //!< LeakyReLU slope of the hidden layers (else 0)
+  std::string output;               //!< output activation name
+  double outputSlope = 0.0;         //!< slope of the output activation (else 0)
+  std::int64_t members = 0;         //!< ensemble size E
+  std::string scalar;               //!< "float" or "double"
+  std::string likelihood;           //!< the likelihood policy's name
+
+  //! The architecture of a reward model.
+  template <class Model>
+  static ModelArchitecture of(const Model& model) {
+    ModelArchitecture a;
+    for (auto s : model.net().sizes()) a.sizes.push_back(static_cast<std::int64_t>(s));
+    a.hidden = model.net().hiddenActivation().name();
+    a.hiddenSlope = detail::activationSlope(model.net().hiddenActivation());
+    a.output = model.net().outputActivation().name();
+    a.outputSlope = detail::activationSlope(model.net().outputActivation());
+    a.members = static_cast<std::int64_t>(model.members());
+    a.scalar = detail::scalarName<typename Model::Scalar>();
+    a.likelihood = detail::nameOf(model.likelihood());
+    return a;
+  }
+  //! "[43, 256, 1]".
+  std::string sizesText() const {
+    std::ostringstream os;
+    os << '[';
+    for (std::size_t i = 0; i < sizes.size(); ++i) os << (i ? ", " : "") << sizes[i];
+    os << ']';
+    return os.str();
+  }
+};
+
+/**
+ * Throws FormatError ("other architecture: <field>, expected <mine>, got <file's>") naming the
+ * first field where a checkpoint's architecture differs from the caller's model.
+ */
+inline void checkArchitecture(std::string_view where, const ModelArchitecture& mine, const ModelArchitecture& a) {
+  auto mismatch = [&](const char* what, const auto& expected, const auto& got) {
+    detail::fail<FormatError>(where, std::string("other architecture: ") + what, expected, got);
+  };
+  if (a.sizes != mine.sizes) mismatch("layer sizes", mine.sizesText(), a.sizesText());
+  if (a.hidden != mine.hidden) mismatch("hidden activation", mine.hidden, a.hidden);
+  if (a.hiddenSlope != mine.hiddenSlope) mismatch("hidden activation slope", mine.hiddenSlope, a.hiddenSlope);
+  if (a.output != mine.output) mismatch("output activation", mine.output, a.output);
+  if (a.outputSlope != mine.outputSlope) mismatch("output activation slope", mine.outputSlope, a.outputSlope);
+  if (a.members != mine.members) mismatch("ensemble size", mine.members, a.members);
+  if (a.scalar != mine.scalar) mismatch("scalar type", mine.scalar, a.scalar);
+  if (a.likelihood != mine.likelihood) mismatch("likelihood", mine.likelihood, a.likelihood);
+}
+
+/**
+ * Everything a meta-training run keeps.
+ * @tparam S the reward model's scalar type.
+ */
+template <class S>
+struct MetaCheckpoint {
+  using Vector = Eigen::Matrix<S, Eigen::Dynamic, 1>;
+  ModelArchitecture architecture;  //!< the reward model
+  std::string learner;             //!< e.g. "maml_second_order"
+  std::string innerLr;             //!< e.g. "per_tensor"
+  bool positiveRates = false;      //!< rates stored as log(a)
+  int innerSteps = 1;              //!< K
+  std::int64_t outerSteps = 0;     //!< outer steps taken
+  Vector theta;                    //!< initial parameters
+  Vector rates;                    //!< raw inner rates (a, or log a with positiveRates)
+  nn::Adam<S> optimizer;           //!< the outer optimiser's state
+};
+
+/**
+ * Writes a checkpoint atomically.
+ * @throws IoError if the file cannot be written.
+ */
+template <class S>
+void saveMetaCheckpoint(const std::filesystem::path& path, const MetaCheckpoint<S>& c) {
+  BinaryWriter w;
+  w.putArray(detail::metaCheckpointMagic, 8);
+  w.put<std::uint32_t>(metaCheckpointVersion);
+  w.put<std::uint64_t>(0);  // total size, patched below
+  const auto& a = c.architecture;
+  w.putString(a.scalar);
+  w.put<std::uint32_t>(static_cast<std::uint32_t>(sizeof(S)));
+  w.put<std::uint32_t>(static_cast<std::uint32_t>(a.sizes.size()));
+  w.putArray(a.sizes.data(), a.sizes.size());
+  w.putString(a.hidden);
+  w.put<double>(a.hiddenSlope);
+  w.putString(a.output);
+  w.put<double>(a.outputSlope);
+  w.put<std::int64_t>(a.members);
+  w.putString(a.likelihood);
+  w.putString(c.learner);
+  w.putString(c.innerLr);
+  w.put<std::uint8_t>(c.positiveRates ? 1 : 0);
+  w.put<std::int32_t>(c.innerSteps);
+  w.put<std::int64_t>(c.outerSteps);
+  w.put<std::int64_t>(c.theta.size());
+  w.putArray(c.theta.data(), static_cast<std::size_t>(c.theta.size()));
+  w.put<std::int64_t>(c.rates.size());
+  w.putArray(c.rates.data(), static_cast<std::size_t>(c.rates.size()));
+  c.optimizer.save(w);
+  std::string bytes = w.bytes();
+  const std::uint64_t total = bytes.size() + sizeof(std::uint32_t);
+  std::memcpy(bytes.data() + 12, &total, sizeof total);
+  const std::uint32_t crc = detail::crc32(bytes.data(), bytes.size());
+  bytes.append(reinterpret_cast<const char*>(&crc), sizeof crc);
+  writeFileAtomically(path, bytes);
+}
+
+/**
+ * Reads a checkpoint written by saveMetaCheckpoint<S>().
+ * @throws IoError if the file cannot be read; FormatError if it is not a checkpoint, of another
+ *         format version, truncated, corrupted (checksum), inconsistent, or of another scalar type.
+ */
+template <class S>
+MetaCheckpoint<S> loadMetaCheckpoint(const std::filesystem::path& path) {
+  const std::string bytes = readFile(path);
+  const std::string where = "metapref::loadMetaCheckpoint(`" + path.string() + "`)";
+  constexpr std::size_t header = 8 + sizeof(std::uint32_t) + sizeof(std::uint64_t);
+  if (bytes.size() < 8 || std::memcmp(bytes.data(), detail::metaCheckpointMagic, 8) != 0)
+    detail::fail<FormatError>(where, "not a metapref meta-learning checkpoint (bad magic)", "\"MPMETACK\"",
+                              bytes.size() < 8 ? std::string("a file of ") + std::to_string(bytes.size()) + " bytes"
+                                               : std::string("\"") + bytes.substr(0, 8) + "\"");
+  if (bytes.size() < header)
+    detail::fail<FormatError>(where, "file truncated (header)", std::to_string(header) + " bytes at least",
+                              bytes.size());
+  std::uint32_t version;
+  std::memcpy(&version, bytes.data() + 8, sizeof version);
+  if (version != metaCheckpointVersion)
+    detail::fail<FormatError>(where, "unsupported checkpoint format version", metaCheckpointVersion, version);
+  std::uint64_t total;
+  std::memcpy(&total, bytes.data() + 12, sizeof total);
+  if (bytes.size() < total)
+    detail::fail<FormatError>(where, "file truncated", std::to_string(total) + " bytes", bytes.size());
+  if (bytes.size() > total)
+    detail::fail<FormatError>(where, "trailing bytes after the checkpoint", std::to_string(total) + " bytes",
+                              bytes.size());
+  BinaryReader r(bytes, path.string());
+  r.verifyTrailingChecksum();
+  (void)r.get<std::uint64_t>();  // magic
+  (void)r.get<std::uint32_t>();  // version
+  (void)r.get<std::uint64_t>();  // size
+  MetaCheckpoint<S> c;
+  auto& a = c.architecture;
+  a.scalar = r.getString(64);
+  const auto scalarSize = r.get<std::uint32_t>();
+  if (a.scalar != detail::scalarName<S>() || scalarSize != sizeof(S))
+    detail::fail<FormatError>(where, "other architecture: scalar type", detail::scalarName<S>(), a.scalar);
+  const auto n = r.get<std::uint32_t>();
+  if (n < 2 || n > 1024) detail::fail<FormatError>(where, "number of layer sizes", "2..1024", n);
+  a.sizes.resize(n);
+  r.getArray(a.sizes.data(), n);
+  a.hidden = r.getString(256);
+  a.hiddenSlope = r.get<double>();
+  a.output = r.getString(256);
+  a.outputSlope = r.get<double>();
+  a.members = r.get<std::int64_t>();
+  a.likelihood = r.getString(256);
+  c.learner = r.getString(256);
+  c.innerLr = r.getString(256);
+  c.positiveRates = r.get<std::uint8_t>() != 0;
+  c.innerSteps = r.get<std::int32_t>();
+  c.outerSteps = r.get<std::int64_t>();
+  if (c.innerSteps < 1) detail::fail<FormatError>(where, "inner steps", ">= 1", c.innerSteps);
+  const auto readVector = [&](const char* what, typename MetaCheckpoint<S>::Vector& v) {
+    const auto len = r.get<std::int64_t>();
+    if (len < 0 || static_cast<std::uint64_t>(len) > r.remaining() / sizeof(S))
+      detail::fail<FormatError>(where, std::string("length of ") + what, "<= " + std::to_string(r.remaining() / sizeof(S)),
+                                len);
+    v.resize(len);
+    r.getArray(v.data(), static_cast<std::size_t>(len));
+    detail::checkFinite(where, what, v);
+  };
+  try {
+    readVector("theta", c.theta);
+    readVector("rates", c.rates);
+  } catch (const NonFiniteError& e) {
+    detail::fail<FormatError>(where, std::string("non-finite values: ") + e.what());
+  }
+  c.optimizer.load(r, c.theta.size() + c.rates.size());
+  r.expectEnd();
+  return c;
+}
+
+}  // namespace metapref
+
+#endif
