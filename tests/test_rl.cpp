@@ -1,0 +1,665 @@
+// Tests of the RL agent: replay ring and segments, SAC gradients against central finite
+// differences (double), the squashed-Gaussian log-prob, targets, Polyak cadence, temperature,
+// determinism across seeds and threads, checkpoint continuation, the running standard deviation,
+// the state-entropy reward, learned-reward sources, and SAC learning a small control task.
+#include <catch2/catch.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <numbers>
+#include <set>
+
+#include <metapref/preference.hpp>
+#include <metapref/rl.hpp>
+
+#include "test_support.hpp"
+
+using namespace metapref;
+using Catch::Matchers::Contains;
+
+// Both the exception type and its message (Catch2 v2 has no single macro for the pair).
+#define CHECK_THROWS_WITH_AS(expr, matcher, type) \
+  do {                                            \
+    CHECK_THROWS_AS(expr, type);                  \
+    CHECK_THROWS_WITH(expr, matcher);             \
+  } while (false)
+
+namespace {
+
+std::filesystem::path tempPath(const std::string& name) {
+  return std::filesystem::temp_directory_path() / ("metapref_test_rl_" + name);
+}
+
+// Adds one transition whose observation is (t, -t) so that rows identify their global index.
+template <class S>
+void addIndexed(rl::ReplayBuffer<S>& b, double t, bool terminated = false, bool truncated = false) {
+  Eigen::Vector2d o(t, -t), n(t + 0.5, -t - 0.5);
+  Eigen::VectorXd a = Eigen::VectorXd::Constant(1, t / 100.0);
+  b.add(o, a, 10.0 * t, n, terminated, truncated);
+}
+
+// A random batch for obs width d and action width A.
+template <class S>
+rl::TransitionBatch<S> randomBatch(Eigen::Index n, Eigen::Index d, Eigen::Index A, Rng& rng) {
+  rl::TransitionBatch<S> b;
+  b.resize(n, d, A);
+  b.observations = test::randomMatrix(n, d, rng).cast<S>();
+  b.nextObservations = test::randomMatrix(n, d, rng).cast<S>();
+  b.actions = (0.9 * test::randomMatrix(n, A, rng).array().tanh()).matrix().cast<S>();
+  b.envRewards = test::randomMatrix(n, 1, rng).col(0).cast<S>();
+  b.rewards = b.envRewards;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    b.terminated(i) = S(i % 3 == 0 ? 1 : 0);
+    b.truncated(i) = S(i % 3 == 1 ? 1 : 0);
+    b.indices[static_cast<std::size_t>(i)] = i;
+  }
+  return b;
+}
+
+rl::Sac<double>::Options tinyOptions() {
+  rl::Sac<double>::Options o;
+  o.hidden = {6, 5};
+  o.batchSize = 7;
+  return o;
+}
+
+// A 1-D point on [-1, 1]: x' = clip(x + 0.25 a), reward -|x'|, 15 steps (truncated), start
+// uniform in [-1, 1].  The best return from x is -sum_k max(|x| - 0.25 k, 0), -0.44 on average;
+// standing still returns -15 |x|, -7.5 on average.
+struct PointLine {
+  double x = 0.0;
+  int t = 0;
+  static constexpr int horizon = 15;
+  double reset(Rng& rng) {
+    x = uniform(rng, -1.0, 1.0);
+    t = 0;
+    return x;
+  }
+  double step(double a, double& reward, bool& truncated) {
+    a = std::clamp(a, -1.0, 1.0);
+    x = std::clamp(x + 0.25 * a, -1.0, 1.0);
+    reward = -std::abs(x);
+    truncated = ++t >= horizon;
+    return x;
+  }
+};
+
+}  // namespace
+
+// ---------------------------------------------------------------- replay buffer
+
+TEST_CASE("ReplayBuffer: the ring wraps around and keeps the newest transitions", "[rl][replay]") {
+  rl::ReplayBuffer<double> b(2, 1, {.capacity = 5});
+  CHECK(b.empty());
+  for (int t = 0; t < 12; ++t) addIndexed(b, t);
+  CHECK(b.size() == 5);
+  CHECK(b.totalAdded() == 12);
+  CHECK(b.oldest() == 7);
+  CHECK_FALSE(b.holds(6));
+  CHECK(b.holds(7));
+  CHECK(b.holds(11));
+  CHECK_FALSE(b.holds(12));
+  CHECK(b.slot(11) == 1);
+  CHECK(b.rewardAt(9) == 90.0);
+  CHECK_THROWS_AS(b.rewardAt(3), InvalidArgument);
+
+  Rng rng(7);
+  rl::TransitionBatch<double> batch;
+  std::set<std::int64_t> seen;
+  for (int rep = 0; rep < 20; ++rep) {
+    b.sample(16, rng, batch);
+    REQUIRE(batch.size() == 16);
+    for (Eigen::Index i = 0; i < 16; ++i) {
+      const auto t = batch.indices[static_cast<std::size_t>(i)];
+      REQUIRE(b.holds(t));
+      CHECK(batch.observations(i, 0) == static_cast<double>(t));
+      CHECK(batch.observations(i, 1) == -static_cast<double>(t));
+      CHECK(batch.nextObservations(i, 0) == t + 0.5);
+      CHECK(batch.actions(i, 0) == Approx(t / 100.0));
+      CHECK(batch.envRewards(i) == 10.0 * t);
+      CHECK(batch.rewards(i) == 10.0 * t);
+      seen.insert(t);
+    }
+  }
+  CHECK(seen == std::set<std::int64_t>{7, 8, 9, 10, 11});
+
+  // Same seed, same draws.
+  Rng r1(3), r2(3);
+  rl::TransitionBatch<double> b1, b2;
+  b.sample(9, r1, b1);
+  b.sample(9, r2, b2);
+  CHECK(b1.indices == b2.indices);
+}
+
+TEST_CASE("ReplayBuffer: bad input is rejected with the argument named", "[rl][replay]") {
+  CHECK_THROWS_WITH_AS((rl::ReplayBuffer<float>(2, 1, {.capacity = 0})), Contains("capacity"), InvalidArgument);
+  rl::ReplayBuffer<float> b(2, 1, {.capacity = 4});
+  rl::TransitionBatch<float> batch;
+  Rng rng(1);
+  CHECK_THROWS_WITH_AS(b.sample(4, rng, batch), Contains("transitions in the buffer"), InvalidArgument);
+  CHECK_THROWS_WITH_AS(b.add(Eigen::Vector3d::Zero(), Eigen::VectorXd::Zero(1), 0.0, Eigen::Vector2d::Zero(), false, false),
+                       Contains("size of `observation`, expected 2, got 3"), DimensionError);
+  CHECK_THROWS_AS(b.add(Eigen::Vector2d(NAN, 0), Eigen::VectorXd::Zero(1), 0.0, Eigen::Vector2d::Zero(), false, false),
+                  NonFiniteError);
+  CHECK(b.empty());
+}
+
+TEST_CASE("ReplayBuffer: segments never cross an episode end or the write head", "[rl][replay][segment]") {
+  rl::ReplayBuffer<double> b(2, 1, {.capacity = 11});
+  // Episodes: [0..3] terminated at 3, [4..6] truncated at 6, [7..8] abandoned (endEpisode),
+  // [9..13] still running (the ring wraps: capacity 11 holds 3..13).
+  for (int t = 0; t < 14; ++t) {
+    addIndexed(b, t, t == 3, t == 6);
+    if (t == 8) b.endEpisode();
+  }
+  b.endEpisode();  // the running episode ends too; a second call changes nothing
+  b.endEpisode();
+  addIndexed(b, 14);
+  REQUIRE(b.oldest() == 4);
+  auto episodeOfIndex = [](std::int64_t t) { return t <= 3 ? 0 : t <= 6 ? 1 : t <= 8 ? 2 : t <= 13 ? 3 : 4; };
+  for (std::int64_t t = b.oldest(); t < b.totalAdded(); ++t) CHECK(b.episodeOf(t) == episodeOfIndex(t));
+  CHECK(b.truncatedAt(6));
+  CHECK_FALSE(b.terminatedAt(6));
+
+  const Eigen::Index k = 3;
+  for (std::int64_t t = -2; t < 18; ++t) {
+    bool expected = t >= b.oldest() && t + k <= b.totalAdded();
+    for (std::int64_t j = t; expected && j < t + k; ++j) expected = episodeOfIndex(j) == episodeOfIndex(t);
+    INFO("start " << t);
+    CHECK(b.segmentFits(t, k) == expected);
+  }
+  CHECK_THROWS_WITH_AS(b.segment(5, 3), Contains("crosses an episode end"), InvalidArgument);
+
+  const Segment s = b.segment(9, 4);
+  CHECK(s.start == 9);
+  CHECK(s.length() == 4);
+  REQUIRE(s.hasRewards());
+  for (Eigen::Index j = 0; j < 4; ++j) {
+    CHECK(s.observations(j, 0) == 9.0 + j);
+    CHECK(s.actions(j, 0) == Approx((9.0 + j) / 100.0));
+    CHECK(s.rewards(j) == 10.0 * (9.0 + j));
+  }
+
+  Rng rng(11);
+  std::set<std::int64_t> starts;
+  for (int rep = 0; rep < 400; ++rep) {
+    const Segment r = b.randomSegment(k, rng);
+    REQUIRE(b.segmentFits(r.start, k));
+    for (Eigen::Index j = 0; j < k; ++j) CHECK(episodeOfIndex(static_cast<std::int64_t>(r.observations(j, 0))) == episodeOfIndex(r.start));
+    starts.insert(r.start);
+  }
+  // Fitting starts with k = 3: 4 (episode 1), 9..11 (episode 3); nothing else.
+  CHECK(starts == std::set<std::int64_t>{4, 9, 10, 11});
+  CHECK_THROWS_WITH_AS(b.randomSegment(6, rng), Contains("segments of length 6"), InvalidArgument);
+  CHECK_THROWS_AS(b.randomSegment(12, rng), InvalidArgument);
+}
+
+TEST_CASE("ReplayBuffer: save and load give the same buffer; damage is detected", "[rl][replay][io]") {
+  rl::ReplayBuffer<float> b(2, 1, {.capacity = 6});
+  for (int t = 0; t < 9; ++t) addIndexed(b, t, t == 4, false);
+  b.setLearnedReward(b.slot(7), 3.5f);
+  const auto path = tempPath("buffer.bin");
+  b.save(path);
+  rl::ReplayBuffer<float> c(2, 1, {.capacity = 6});
+  c.load(path);
+  CHECK(c.totalAdded() == 9);
+  CHECK(c.oldest() == 3);
+  for (std::int64_t t = 3; t < 9; ++t) {
+    CHECK(c.episodeOf(t) == b.episodeOf(t));
+    CHECK(c.rewardAt(t) == b.rewardAt(t));
+    CHECK(c.observations().row(c.slot(t)) == b.observations().row(b.slot(t)));
+  }
+  CHECK(c.learnedValid(c.slot(7)));
+  CHECK(c.learnedRewards()(c.slot(7)) == 3.5f);
+  // The continuation is identical.
+  addIndexed(b, 9);
+  addIndexed(c, 9);
+  Rng r1(5), r2(5);
+  CHECK(b.randomSegmentStart(3, r1) == c.randomSegmentStart(3, r2));
+
+  std::string bytes = readFile(path);
+  bytes[bytes.size() / 2] ^= 0x40;
+  writeFileAtomically(path, bytes);
+  CHECK_THROWS_WITH_AS(c.load(path), Contains("checksum"), FormatError);
+  rl::ReplayBuffer<float> other(3, 1, {.capacity = 6});
+  b.save(path);
+  CHECK_THROWS_WITH_AS(other.load(path), Contains("observation width"), FormatError);
+  std::filesystem::remove(path);
+}
+
+// ---------------------------------------------------------------- SAC maths
+
+TEST_CASE("Sac: critic-loss gradient matches central finite differences (double)", "[rl][sac][gradient]") {
+  Rng rng(21);
+  rl::Sac<double> sac(3, 2, tinyOptions(), rng);
+  sac.setLogAlpha(std::log(0.3));
+  auto batch = randomBatch<double>(7, 3, 2, rng);
+  // Targets differ from the critics so that the gradient is not trivially zero.
+  sac.targetParameters() += 0.1 * test::randomMatrix(sac.targetParameters().size(), 1, rng).col(0);
+  const Eigen::MatrixXd noise = test::randomMatrix(7, 2, rng);
+  Eigen::VectorXd g;
+  sac.criticLoss(batch, noise, &g);
+  const Eigen::VectorXd theta0 = sac.criticParameters();
+  const Eigen::VectorXd gfd = test::finiteDifferenceGradient(
+      [&](const Eigen::VectorXd& th) {
+        sac.criticParameters() = th;
+        return sac.criticLoss(batch, noise);
+      },
+      theta0);
+  sac.criticParameters() = theta0;
+  INFO("relative error " << test::relativeError(g, gfd));
+  CHECK(g.norm() > 1e-3);
+  CHECK(test::relativeError(g, gfd) < 1e-6);
+}
+
+TEST_CASE("Sac: actor-loss gradient through the critics matches central finite differences (double)",
+          "[rl][sac][gradient]") {
+  Rng rng(22);
+  rl::Sac<double> sac(3, 2, tinyOptions(), rng);
+  sac.setLogAlpha(std::log(0.7));
+  // Widen the log-std range used so that both the mean and the log-std paths carry gradient.
+  sac.actorParameters() *= 1.5;
+  auto batch = randomBatch<double>(7, 3, 2, rng);
+  const Eigen::MatrixXd noise = test::randomMatrix(7, 2, rng);
+  Eigen::VectorXd g;
+  sac.actorLoss(batch, noise, &g);
+  const Eigen::VectorXd theta0 = sac.actorParameters();
+  const Eigen::VectorXd gfd = test::finiteDifferenceGradient(
+      [&](const Eigen::VectorXd& th) {
+        sac.actorParameters() = th;
+        return sac.actorLoss(batch, noise);
+      },
+      theta0);
+  sac.actorParameters() = theta0;
+  INFO("relative error " << test::relativeError(g, gfd));
+  CHECK(g.norm() > 1e-3);
+  CHECK(test::relativeError(g, gfd) < 1e-6);
+}
+
+TEST_CASE("Sac: log-prob of the tanh-squashed Gaussian equals a direct computation", "[rl][sac]") {
+  Rng rng(23);
+  auto o = tinyOptions();
+  rl::Sac<double> sac(3, 2, o, rng);
+  sac.actorParameters() *= 2.0;
+  const Eigen::MatrixXd obs = test::randomMatrix(9, 3, rng);
+  const Eigen::MatrixXd noise = test::randomMatrix(9, 2, rng);
+  Eigen::MatrixXd a, mean, logStd;
+  Eigen::VectorXd logPi;
+  sac.sample(obs, noise, a, logPi);
+  sac.policy(obs, mean, logStd);
+  for (Eigen::Index i = 0; i < 9; ++i) {
+    double direct = 0.0;
+    for (Eigen::Index j = 0; j < 2; ++j) {
+      CHECK(logStd(i, j) >= -5.0);
+      CHECK(logStd(i, j) <= 2.0);
+      const double sigma = std::exp(logStd(i, j));
+      const double u = mean(i, j) + sigma * noise(i, j);
+      CHECK(a(i, j) == Approx(std::tanh(u)).margin(1e-14));
+      // log N(u; mu, sigma) - log(1 - tanh(u)^2), written naively.
+      const double z = (u - mean(i, j)) / sigma;
+      direct += -0.5 * z * z - std::log(sigma * std::sqrt(2.0 * std::numbers::pi)) - std::log(1.0 - std::tanh(u) * std::tanh(u));
+    }
+    CHECK(logPi(i) == Approx(direct).epsilon(1e-9).margin(1e-9));
+  }
+  // The evaluation action is tanh(mu).
+  const Eigen::VectorXd e = sac.evaluate(obs.row(0).transpose());
+  CHECK(e(0) == Approx(std::tanh(mean(0, 0))));
+  CHECK(e(1) == Approx(std::tanh(mean(0, 1))));
+  // Exploration actions lie in [-1, 1] and differ between draws.
+  const Eigen::VectorXd x1 = sac.act(obs.row(0).transpose(), rng), x2 = sac.act(obs.row(0).transpose(), rng);
+  CHECK(x1.cwiseAbs().maxCoeff() <= 1.0);
+  CHECK((x1 - x2).norm() > 0.0);
+}
+
+TEST_CASE("Sac: the target stops at terminated and bootstraps through truncated", "[rl][sac]") {
+  Rng rng(24);
+  rl::Sac<double> sac(3, 2, tinyOptions(), rng);
+  sac.setLogAlpha(std::log(0.2));
+  auto batch = randomBatch<double>(6, 3, 2, rng);
+  // Rows: 0 terminated, 1 truncated, 2 neither, 3 both, 4 neither, 5 truncated.
+  batch.terminated << 1, 0, 0, 1, 0, 0;
+  batch.truncated << 0, 1, 0, 1, 0, 1;
+  const Eigen::MatrixXd noise = test::randomMatrix(6, 2, rng);
+  sac.criticLoss(batch, noise);
+  Eigen::MatrixXd aNext;
+  Eigen::VectorXd logPiNext;
+  sac.sample(batch.nextObservations, noise, aNext, logPiNext);
+  const Eigen::MatrixXd Qt = sac.qValues(batch.nextObservations, aNext, true);
+  const auto& y = sac.lastTargets();
+  for (Eigen::Index i = 0; i < 6; ++i) {
+    const double boot = Qt.row(i).minCoeff() - 0.2 * logPiNext(i);
+    const double expected = batch.rewards(i) + (batch.terminated(i) > 0 ? 0.0 : 0.99 * boot);
+    INFO("row " << i);
+    CHECK(y(i) == Approx(expected).epsilon(1e-12));
+    if (batch.terminated(i) > 0) CHECK(y(i) == batch.rewards(i));
+    else CHECK(std::abs(y(i) - batch.rewards(i)) > 1e-6);
+  }
+}
+
+TEST_CASE("Sac: targets move every second update by Polyak averaging", "[rl][sac]") {
+  Rng rng(25);
+  rl::Sac<double> sac(3, 2, tinyOptions(), rng);
+  const auto batch = randomBatch<double>(7, 3, 2, rng);
+  const Eigen::VectorXd target0 = sac.targetParameters();
+  CHECK(target0 == sac.criticParameters());
+  sac.update(batch, rng);
+  CHECK(sac.targetParameters() == target0);          // update 1: no target step
+  CHECK(sac.criticParameters() != target0);
+  sac.update(batch, rng);
+  const Eigen::VectorXd expected = 0.995 * target0 + 0.005 * sac.criticParameters();
+  CHECK(test::relativeError(sac.targetParameters(), expected) < 1e-14);  // update 2: one step
+  const Eigen::VectorXd target2 = sac.targetParameters();
+  sac.update(batch, rng);
+  CHECK(sac.targetParameters() == target2);          // update 3: none
+  CHECK(sac.updates() == 3);
+}
+
+TEST_CASE("Sac: the temperature rises when the entropy is below target and falls when above", "[rl][sac]") {
+  for (double targetEntropy : {50.0, -50.0}) {
+    Rng rng(26);
+    auto o = tinyOptions();
+    o.targetEntropy = targetEntropy;
+    rl::Sac<double> sac(3, 2, o, rng);
+    CHECK(sac.alpha() == Approx(0.1));
+    const auto batch = randomBatch<double>(7, 3, 2, rng);
+    rl::SacStats st;
+    for (int i = 0; i < 5; ++i) st = sac.update(batch, rng);
+    INFO("target entropy " << targetEntropy << ", entropy " << st.entropy);
+    if (targetEntropy > 0) CHECK(sac.alpha() > 0.1);
+    else CHECK(sac.alpha() < 0.1);
+  }
+  Rng rng(27);
+  auto o = tinyOptions();
+  CHECK(rl::Sac<double>(3, 2, o, rng).targetEntropy() == -2.0);
+  o.learnAlpha = false;
+  rl::Sac<double> fixed(3, 2, o, rng);
+  fixed.update(randomBatch<double>(7, 3, 2, rng), rng);
+  CHECK(fixed.alpha() == Approx(0.1));
+}
+
+TEST_CASE("Sac: same seed gives bit-identical parameters; 1 and 2 threads agree", "[rl][sac][determinism]") {
+  auto run = [](int threads, std::uint64_t seed) {
+    Rng rng(seed);
+    rl::Sac<float>::Options o;
+    o.hidden = {32, 32};
+    o.batchSize = 64;
+    o.threads = threads;
+    rl::Sac<float> sac(5, 2, o, rng);
+    rl::ReplayBuffer<float> buffer(5, 2, {.capacity = 300});
+    for (int t = 0; t < 300; ++t) {
+      Eigen::VectorXd s = test::randomMatrix(5, 1, rng).col(0), s2 = test::randomMatrix(5, 1, rng).col(0);
+      Eigen::VectorXd a = sac.act(s, rng);
+      buffer.add(s, a, -s.norm(), s2, t % 50 == 49, t % 70 == 69);
+    }
+    rl::TrueReward reward;
+    for (int i = 0; i < 20; ++i) sac.update(buffer, reward, rng);
+    Eigen::VectorXf all(sac.actorParameters().size() + sac.criticParameters().size() + sac.targetParameters().size() + 1);
+    all << sac.actorParameters(), sac.criticParameters(), sac.targetParameters(), static_cast<float>(sac.logAlpha());
+    return all;
+  };
+  const Eigen::VectorXf a = run(1, 99), b = run(1, 99), c = run(2, 99), d = run(1, 100);
+  CHECK(a == b);
+  CHECK(a == c);
+  CHECK(a != d);
+}
+
+TEST_CASE("Sac: save and restore continue bit-identically; damage is detected", "[rl][sac][io]") {
+  Rng rng(31);
+  rl::Sac<float>::Options o;
+  o.hidden = {16, 16};
+  o.batchSize = 32;
+  rl::Sac<float> sac(4, 2, o, rng);
+  rl::ReplayBuffer<float> buffer(4, 2, {.capacity = 200});
+  for (int t = 0; t < 200; ++t) {
+    Eigen::VectorXd s = test::randomMatrix(4, 1, rng).col(0);
+    buffer.add(s, sac.act(s, rng), s(0), 0.9 * s, false, t % 40 == 39);
+  }
+  rl::TrueReward reward;
+  for (int i = 0; i < 7; ++i) sac.update(buffer, reward, rng);
+  const auto path = tempPath("sac.bin");
+  sac.save(path);
+  Rng saved = rng;
+  for (int i = 0; i < 7; ++i) sac.update(buffer, reward, rng);
+
+  Rng other(999);
+  rl::Sac<float> restored(4, 2, o, other);
+  restored.load(path);
+  CHECK(restored.updates() == 7);
+  for (int i = 0; i < 7; ++i) restored.update(buffer, reward, saved);
+  CHECK(restored.actorParameters() == sac.actorParameters());
+  CHECK(restored.criticParameters() == sac.criticParameters());
+  CHECK(restored.targetParameters() == sac.targetParameters());
+  CHECK(restored.logAlpha() == sac.logAlpha());
+  CHECK(restored.updates() == 14);
+  CHECK(restored.criticOptimizer().steps() == 14);
+
+  auto o2 = o;
+  o2.hidden = {16, 8};
+  rl::Sac<float> mismatched(4, 2, o2, other);
+  CHECK_THROWS_WITH_AS(mismatched.load(path), Contains("hidden width 1"), FormatError);
+  std::string bytes = readFile(path);
+  bytes[bytes.size() / 3] ^= 0x01;
+  writeFileAtomically(path, bytes);
+  CHECK_THROWS_WITH_AS(restored.load(path), Contains("checksum"), FormatError);
+  CHECK(restored.updates() == 14);  // unchanged by the failed load
+  std::filesystem::remove(path);
+}
+
+TEST_CASE("Sac: options are validated with the argument named", "[rl][sac]") {
+  Rng rng(1);
+  auto o = tinyOptions();
+  o.tau = 0.0;
+  CHECK_THROWS_WITH_AS(rl::Sac<double>(3, 2, o, rng), Contains("tau"), InvalidArgument);
+  o = tinyOptions();
+  o.logStdMax = -6;
+  CHECK_THROWS_WITH_AS(rl::Sac<double>(3, 2, o, rng), Contains("logStdMax"), InvalidArgument);
+  o = tinyOptions();
+  o.threads = 0;
+  CHECK_THROWS_WITH_AS(rl::Sac<double>(3, 2, o, rng), Contains("threads"), InvalidArgument);
+  rl::Sac<double> sac(3, 2, tinyOptions(), rng);
+  CHECK_THROWS_WITH_AS(sac.evaluate(Eigen::VectorXd::Zero(4)), Contains("size of `observation`, expected 3, got 4"),
+                       DimensionError);
+  auto batch = randomBatch<double>(5, 3, 2, rng);
+  batch.rewards(2) = NAN;
+  CHECK_THROWS_AS(sac.update(batch, rng), NonFiniteError);
+}
+
+TEST_CASE("Sac: resetCritic gives fresh critics, equal targets and a fresh critic optimiser", "[rl][sac]") {
+  Rng rng(41);
+  rl::Sac<double> sac(3, 2, tinyOptions(), rng);
+  const auto batch = randomBatch<double>(7, 3, 2, rng);
+  for (int i = 0; i < 3; ++i) sac.update(batch, rng);
+  const Eigen::VectorXd before = sac.criticParameters(), actor = sac.actorParameters();
+  sac.resetCritic(rng);
+  CHECK(sac.criticParameters() != before);
+  CHECK(sac.targetParameters() == sac.criticParameters());
+  CHECK(sac.criticOptimizer().steps() == 0);
+  CHECK(sac.actorParameters() == actor);
+  CHECK(sac.actorOptimizer().steps() == 3);
+}
+
+// ---------------------------------------------------------------- state entropy
+
+TEST_CASE("RunningMeanStd: the merged moments equal a two-pass computation", "[rl][entropy]") {
+  Rng rng(51);
+  rl::RunningMeanStd stats;
+  std::vector<double> all;
+  for (int b = 0; b < 30; ++b) {
+    const Eigen::Index n = 1 + static_cast<Eigen::Index>(uniformIndex(rng, 40));
+    Eigen::VectorXd x(n);
+    const double shift = uniform(rng, -5, 20), scale = uniform(rng, 0.1, 4);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      x(i) = shift + scale * normal(rng);
+      all.push_back(x(i));
+    }
+    stats.update(x);
+    const Eigen::Map<const Eigen::VectorXd> v(all.data(), static_cast<Eigen::Index>(all.size()));
+    const double mean = v.mean();
+    const double var = (v.array() - mean).square().mean();
+    REQUIRE(stats.count() == static_cast<double>(all.size()));
+    CHECK(stats.mean() == Approx(mean).epsilon(1e-12));
+    CHECK(stats.standardDeviation() == Approx(std::sqrt(var)).epsilon(1e-10));
+  }
+  // The seed code's update (mean += delta + n_b / n) would be far off on the same stream.
+  const double buggyMeanAfterTwo = [] {
+    double mean = 0, count = 0;
+    for (double bm : {10.0, 12.0}) {
+      const double n = 5, tot = count + n, delta = bm - mean;
+      mean = mean + delta + n / tot;
+      count = tot;
+    }
+    return mean;
+  }();
+  rl::RunningMeanStd two;
+  two.merge(5, 10.0, 1.0);
+  two.merge(5, 12.0, 1.0);
+  CHECK(two.mean() == Approx(11.0));
+  CHECK(buggyMeanAfterTwo != Approx(11.0));
+  CHECK(two.variance() == Approx(2.0));  // within 1, between (1)^2
+}
+
+TEST_CASE("StateEntropyReward: k-th neighbour distance over the subset, without the sample itself, over a running std",
+          "[rl][entropy]") {
+  rl::ReplayBuffer<double> buffer(2, 1, {.capacity = 64});
+  Rng rng(61);
+  for (int t = 0; t < 64; ++t) {
+    // A dense cluster near the origin and a few far points.
+    const double r = t < 56 ? 0.1 : 10.0;
+    Eigen::Vector2d s(r * normal(rng), r * normal(rng));
+    buffer.add(s, Eigen::VectorXd::Zero(1), 0.0, s, false, false);
+  }
+  rl::StateEntropyReward entropy({.k = 3, .candidates = 40});
+  rl::TransitionBatch<double> batch;
+  buffer.sample(16, rng, batch);
+  entropy.fill(buffer, batch, rng);
+  const auto& cand = entropy.lastCandidates();
+  REQUIRE(cand.size() == 40);
+  for (Eigen::Index i = 0; i < 16; ++i) {
+    std::vector<double> d;
+    for (auto t : cand)
+      if (t != batch.indices[static_cast<std::size_t>(i)])
+        d.push_back((buffer.observations().row(buffer.slot(t)) - batch.observations.row(i)).norm());
+    std::sort(d.begin(), d.end());
+    CHECK(entropy.lastDistances()(i) == Approx(d[2]).epsilon(1e-9).margin(1e-12));
+  }
+  const Eigen::VectorXd& dist = entropy.lastDistances();
+  const double sd = std::sqrt((dist.array() - dist.mean()).square().mean());
+  for (Eigen::Index i = 0; i < 16; ++i) CHECK(batch.rewards(i) == Approx(dist(i) / sd));
+  // A second batch merges into the running moments.
+  buffer.sample(16, rng, batch);
+  entropy.fill(buffer, batch, rng);
+  CHECK(entropy.statistics().count() == 32.0);
+  CHECK_THROWS_AS(rl::StateEntropyReward({.k = 0}), InvalidArgument);
+}
+
+// ---------------------------------------------------------------- learned rewards
+
+TEST_CASE("LearnedReward: on-batch and relabelled rewards are scale * ensemble mean + shift", "[rl][reward]") {
+  using Model = RewardModel<nn::Mlp<float, nn::LeakyReLU, nn::Tanh>>;
+  Model model(nn::Mlp<float, nn::LeakyReLU, nn::Tanh>({3, 8, 1}), 3);
+  Rng rng(71);
+  const Model::Vector theta = model.initialParameters(rng);
+  rl::ReplayBuffer<float> buffer(2, 1, {.capacity = 50});
+  for (int t = 0; t < 50; ++t) {
+    Eigen::Vector2d s(normal(rng), normal(rng));
+    buffer.add(s, Eigen::VectorXd::Constant(1, uniform(rng, -1, 1)), 5.0, s, false, false);
+  }
+  auto expected = [&](const Model::Vector& th, const rl::TransitionBatch<float>& b) {
+    Eigen::MatrixXf X(b.size(), 3);
+    X << b.observations, b.actions;
+    const Eigen::MatrixXf R = model.rewards(th, X);
+    return Eigen::VectorXd((2.0 * R.cast<double>().rowwise().mean()).array() - 2.0);
+  };
+  rl::TransitionBatch<float> batch;
+  SECTION("on batch") {
+    rl::LearnedReward<Model> source(model, theta, {.scale = 2.0, .shift = -2.0});
+    buffer.sample(20, rng, batch);
+    source.fill(buffer, batch, rng);
+    const Eigen::VectorXd e = expected(theta, batch);
+    for (Eigen::Index i = 0; i < 20; ++i) CHECK(batch.rewards(i) == Approx(e(i)).epsilon(1e-5));
+    CHECK(batch.envRewards(0) == 5.0f);
+    const Model::Vector theta2 = model.initialParameters(rng);
+    source.setParameters(theta2);
+    source.fill(buffer, batch, rng);
+    const Eigen::VectorXd e2 = expected(theta2, batch);
+    for (Eigen::Index i = 0; i < 20; ++i) CHECK(batch.rewards(i) == Approx(e2(i)).epsilon(1e-5));
+  }
+  SECTION("relabel") {
+    rl::LearnedReward<Model> source(model, theta, {.scale = 2.0, .shift = -2.0, .mode = rl::RewardMode::Relabel, .chunk = 7});
+    buffer.sample(20, rng, batch);
+    source.fill(buffer, batch, rng);  // labels the sampled transitions at first use
+    const Eigen::VectorXd e = expected(theta, batch);
+    for (Eigen::Index i = 0; i < 20; ++i) CHECK(batch.rewards(i) == Approx(e(i)).epsilon(1e-5));
+    // New parameters without a relabel: stored rewards stay (B-Pref's semantics) ...
+    const Model::Vector theta2 = model.initialParameters(rng);
+    source.setParameters(theta2);
+    source.fill(buffer, batch, rng);
+    for (Eigen::Index i = 0; i < 20; ++i) CHECK(batch.rewards(i) == Approx(e(i)).epsilon(1e-5));
+    // ... and update() rewrites the whole buffer.
+    source.update(theta2, buffer);
+    for (Eigen::Index s = 0; s < buffer.size(); ++s) CHECK(buffer.learnedValid(s));
+    source.fill(buffer, batch, rng);
+    const Eigen::VectorXd e2 = expected(theta2, batch);
+    for (Eigen::Index i = 0; i < 20; ++i) CHECK(batch.rewards(i) == Approx(e2(i)).epsilon(1e-5));
+  }
+  CHECK_THROWS_WITH_AS((rl::LearnedReward<Model>(model, theta, {.chunk = 0})), Contains("chunk"), InvalidArgument);
+  rl::ReplayBuffer<float> wrong(3, 1, {.capacity = 4});
+  wrong.add(Eigen::Vector3d::Zero(), Eigen::VectorXd::Zero(1), 0.0, Eigen::Vector3d::Zero(), false, false);
+  rl::LearnedReward<Model> source(model, theta);
+  wrong.sample(2, rng, batch);
+  CHECK_THROWS_AS(source.fill(wrong, batch, rng), DimensionError);
+}
+
+// ---------------------------------------------------------------- learning
+
+TEST_CASE("Sac: learns to drive a 1-D point to the origin with the true reward", "[rl][sac][learning]") {
+  const auto start = std::chrono::steady_clock::now();
+  Rng rng(2024);
+  rl::Sac<float>::Options o;
+  o.hidden = {64, 64};
+  o.batchSize = 128;
+  o.discount = 0.9;
+  o.actorLearningRate = 1e-3;
+  o.criticLearningRate = 1e-3;
+  o.alphaLearningRate = 1e-3;
+  rl::Sac<float> sac(1, 1, o, rng);
+  rl::ReplayBuffer<float> buffer(1, 1, {.capacity = 20000});
+  rl::TrueReward reward;
+  PointLine env;
+  auto evaluate = [&](Rng& erng) {
+    double total = 0.0;
+    for (int ep = 0; ep < 20; ++ep) {
+      PointLine e;
+      double x = e.reset(erng);
+      bool trunc = false;
+      while (!trunc) {
+        double r;
+        x = e.step(sac.evaluate(Eigen::VectorXd::Constant(1, x))(0), r, trunc);
+        total += r;
+      }
+    }
+    return total / 20.0;
+  };
+  Rng evalRng(7);
+  const double before = evaluate(evalRng);
+  double x = env.reset(rng);
+  const int steps = 3000, warmup = 500;
+  for (int t = 0; t < steps; ++t) {
+    const Eigen::VectorXd s = Eigen::VectorXd::Constant(1, x);
+    const double a = t < warmup ? uniform(rng, -1, 1) : sac.act(s, rng)(0);
+    double r;
+    bool trunc;
+    const double x2 = env.step(a, r, trunc);
+    buffer.add(s, Eigen::VectorXd::Constant(1, a), r, Eigen::VectorXd::Constant(1, x2), false, trunc);
+    x = trunc ? env.reset(rng) : x2;
+    if (t >= warmup) sac.update(buffer, reward, rng);
+  }
+  Rng evalRng2(7);
+  const double after = evaluate(evalRng2);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  // Standing still returns -7.5 on average, the best policy -0.44 (seed 2024 reaches about -0.68).
+  INFO("return before " << before << ", after " << after << ", " << seconds << " s");
+  CHECK(after > -1.0);
+  CHECK(after > before + 5.0);
+}
