@@ -417,3 +417,24 @@ TEST_CASE("ComparisonSet: save/load/materialize round trip; damage and mismatche
   writeBytes(path, resealed(b));
   CHECK_THROWS_WITH(ComparisonSet::load(path), Contains("label in 0..3"));
 }
+
+TEST_CASE("Paper-scale data: every family, 25000 steps and 4000 comparisons per task",
+          "[data][.slow]") {
+  for (const std::string& name : EnvironmentRegistry::builtin().names()) {
+    const TaskFamily f = makeTaskFamily(name);
+    CollectOptions o;
+    o.threads = 2;
+    Rng rng(Catch::rngSeed());
+    const TransitionDataset ds = collectDataset(makeEnvironment(name), f.all(), o, rng);
+    CHECK(ds.transitionCount() == 25000 * static_cast<Eigen::Index>(f.all().size()));
+    ScriptedTeacher oracle;
+    const auto all = makeAllComparisons(ds, ComparisonOptions{}, oracle, rng);
+    for (const auto& list : all) {
+      REQUIRE(list.size() == 4000);
+      const auto second = std::count_if(list.begin(), list.end(), [](const Comparison& c) {
+        return c.label == Label::SecondPreferred;
+      });
+      CHECK(std::abs(double(second) / 4000 - 0.5) < 0.05);  // random pairs: about half each way
+    }
+  }
+}

@@ -501,7 +501,7 @@ TEST_CASE("Environments: sizes, bounds and scenes", "[envs]") {
   for (const std::string& name : EnvironmentRegistry::builtin().names()) {
     INFO(name);
     AnyEnvironment env = makeEnvironment(name);
-    CHECK(env.name() == name);
+    CHECK(std::string(env.name()) == name);  // (no string_view: catch_main may be C++14 under clang)
     CHECK(env.observationDim() == 4);
     CHECK(env.actionDim() == 2);
     CHECK(env.actionLow() == Eigen::VectorXd::Constant(2, -1.0));

@@ -245,3 +245,27 @@ TEST_CASE("labelSession: a pair-only teacher is labelled pair by pair", "[teache
   CHECK(t.calls == 7);
   CHECK(s.labels == std::vector<Label>(7, Label::SecondPreferred));
 }
+
+TEST_CASE("NoisyTeacher: presets over 200k comparisons (statistics at scale)", "[teacher][.slow]") {
+  Rng rng(Catch::rngSeed());
+  const int n = 200000;
+  SECTION("mistake rate") {
+    NoisyTeacher t(NoisyTeacherOptions::preset("mistake"));
+    int wrong = 0;
+    for (int i = 0; i < n; ++i) {
+      const double r1 = uniform(rng, 0, 10), r2 = uniform(rng, 0, 10);
+      wrong += t.label(evenSeg(r1), evenSeg(r2), rng) != (r1 < r2 ? Label::SecondPreferred : Label::FirstPreferred);
+    }
+    CHECK(std::abs(double(wrong) / n - 0.1) < se3(0.1, n));
+  }
+  SECTION("Boltzmann curve at 41 return differences") {
+    NoisyTeacher t(NoisyTeacherOptions::preset("noisy"));
+    for (int k = -20; k <= 20; ++k) {
+      const double diff = 0.2 * k, p = 1.0 / (1.0 + std::exp(-diff));
+      int second = 0;
+      for (int i = 0; i < n / 40; ++i) second += t.label(evenSeg(0.0), evenSeg(diff), rng) == Label::SecondPreferred;
+      INFO("diff " << diff);
+      CHECK(std::abs(double(second) / (n / 40) - p) < std::max(se3(p, n / 40), 1e-9));
+    }
+  }
+}

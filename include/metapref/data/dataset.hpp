@@ -29,9 +29,23 @@
  *                      N        u8  flags (bit 0 terminated, bit 1 truncated)
  *   end-4   u32 CRC-32 (IEEE) of every byte before it
  *
- * Python: read the bytes, check zlib.crc32(b[:-4]), then walk the fields with struct /
- * numpy.frombuffer(dtype='<f8').  load() verifies the checksum first, then the magic, version,
- * sizes, flags and finiteness, and throws FormatError naming the file and the first problem.
+ * load() verifies the checksum first, then the magic, version, sizes, flags and finiteness, and
+ * throws FormatError naming the file and the first problem.  A reader in Python:
+ *
+ * @code{.py}
+ *   import struct, zlib, numpy as np
+ *   b = open("dataset.mpds", "rb").read()
+ *   assert zlib.crc32(b[:-4]) == struct.unpack("<I", b[-4:])[0] and b[:8] == b"MPREFDS\0"
+ *   o = 12; n = struct.unpack_from("<I", b, o)[0]; env = b[o + 4:o + 4 + n].decode(); o += 4 + n
+ *   ds, da, tasks = struct.unpack_from("<3I", b, o); o += 12
+ *   def take(count, dtype, shape):
+ *       global o; a = np.frombuffer(b, dtype, count, o).reshape(shape); o += a.nbytes; return a
+ *   for _ in range(tasks):
+ *       p = struct.unpack_from("<I", b, o)[0]; o += 4; task = take(p, "<f8", (p,))
+ *       N = struct.unpack_from("<Q", b, o)[0]; o += 8
+ *       obs, act, rew = take(N * ds, "<f8", (N, ds)), take(N * da, "<f8", (N, da)), take(N, "<f8", (N,))
+ *       nxt, flags = take(N * ds, "<f8", (N, ds)), take(N, "u1", (N,))   # terminated = flags & 1
+ * @endcode
  */
 #ifndef METAPREF_DATA_DATASET_HPP
 #define METAPREF_DATA_DATASET_HPP
