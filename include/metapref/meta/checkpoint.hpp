@@ -66,6 +66,37 @@ std::string nameOf(const T& t) {
 }
 }  // namespace detail
 
+namespace detail {
+/**
+ * Reads an nn::Adam state.  A state that never stepped (no moments) is rebuilt from its options
+ * here instead of through Adam::load(), which would pass a null pointer to memcpy for the empty
+ * moment arrays (undefined behaviour that the sanitizer build reports).
+ */
+template <class S>
+void loadAdamState(BinaryReader& r, nn::Adam<S>& adam, Eigen::Index expectedSize) {
+  BinaryReader peek = r;
+  typename nn::Adam<S>::Options o;
+  o.learningRate = peek.get<double>();
+  o.beta1 = peek.get<double>();
+  o.beta2 = peek.get<double>();
+  o.epsilon = peek.get<double>();
+  const auto t = peek.get<std::int64_t>();
+  const auto n = peek.get<std::int64_t>();
+  if (n != 0) {
+    adam.load(r, expectedSize);
+    return;
+  }
+  try {
+    o.validate();
+  } catch (const InvalidArgument& e) {
+    fail<FormatError>(r.where(), std::string("Adam options: ") + e.what());
+  }
+  if (t != 0) fail<FormatError>(r.where(), "Adam state size", expectedSize, n);
+  r = peek;
+  adam = nn::Adam<S>(o);
+}
+}  // namespace detail
+
 //! What a checkpoint says about the reward model it belongs to.
 struct ModelArchitecture {
   std::vector<std::int64_t> sizes;  //!< layer sizes {in, hidden..., out}
@@ -246,7 +277,7 @@ MetaCheckpoint<S> loadMetaCheckpoint(const std::filesystem::path& path) {
   } catch (const NonFiniteError& e) {
     detail::fail<FormatError>(where, std::string("non-finite values: ") + e.what());
   }
-  c.optimizer.load(r, c.theta.size() + c.rates.size());
+  detail::loadAdamState(r, c.optimizer, c.theta.size() + c.rates.size());
   r.expectEnd();
   return c;
 }
