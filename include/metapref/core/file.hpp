@@ -150,6 +150,7 @@ class BinaryWriter {
   template <class T>
     requires std::is_trivially_copyable_v<T>
   void putArray(const T* p, std::size_t n) {
+    if (n == 0) return;
     bytes_.append(reinterpret_cast<const char*>(p), n * sizeof(T));
   }
   //! Appends a length-prefixed (u32) string.
@@ -186,6 +187,7 @@ class BinaryReader {
   template <class T>
     requires std::is_trivially_copyable_v<T>
   void getArray(T* p, std::size_t n) {
+    if (n == 0) return;
     if (n > (bytes_.size() - pos_) / sizeof(T)) truncated(n * sizeof(T));
     std::memcpy(p, bytes_.data() + pos_, n * sizeof(T));
     pos_ += n * sizeof(T);
