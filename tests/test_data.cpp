@@ -438,3 +438,20 @@ TEST_CASE("Paper-scale data: every family, 25000 steps and 4000 comparisons per 
     }
   }
 }
+
+TEST_CASE("runEpisode: return, length and flags of one episode", "[data]") {
+  Rng rng(Catch::rngSeed());
+  PointMass env;
+  env.setTask({1.0, 1.0});
+  const EpisodeSummary expert = runEpisode(
+      env, [](const PointMass& e, const Observation&, Rng&) { return e.scriptedAction(e.task()); }, rng);
+  CHECK(expert.terminated);
+  CHECK(expert.success);
+  CHECK(expert.finalGoalDistance <= 0.015);
+  CHECK(expert.steps < 1000);
+  const EpisodeSummary idle = runEpisode(
+      env, [](const PointMass&, const Observation&, Rng&) { return Eigen::VectorXd::Zero(2); }, rng);
+  CHECK(idle.truncated);
+  CHECK(idle.steps == 1000);
+  CHECK(idle.totalReward == Approx(-1000 * idle.finalGoalDistance).epsilon(1e-12));  // at rest
+}

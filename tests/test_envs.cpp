@@ -2,6 +2,7 @@
 // determinism, replay, tasks, scenes and the registry.
 #include <catch2/catch.hpp>
 
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <numbers>
@@ -347,6 +348,34 @@ TEST_CASE("Reacher: without damping and actuation energy is conserved to 1e-9 ov
     drift = std::max(drift, std::abs(env.kineticEnergy() - e0) / e0);
   }
   CHECK(drift < 1e-9);
+}
+
+TEST_CASE("Reacher: qd^T M qd / 2 equals the bodies' kinetic energy computed from geometry",
+          "[envs][reacher]") {
+  // Independent of the Lagrangian algebra: sum over the two rods (m = 0.04, I = m l^2 / 12 about
+  // the centre) and the tip mass (0.004) of m |v|^2 / 2 + I w^2 / 2, with the velocities of the
+  // centres from central differences of their positions along qd.
+  const double l = 0.12, m = 0.04, mf = 0.004, I = m * l * l / 12;
+  auto dir = [](double a) { return Eigen::Vector2d(std::cos(a), std::sin(a)); };
+  auto centres = [&](const Eigen::Vector2d& q) {
+    const Eigen::Vector2d elbow = l * dir(q(0));
+    return std::array<Eigen::Vector2d, 3>{0.5 * l * dir(q(0)), elbow + 0.5 * l * dir(q(0) + q(1)),
+                                          elbow + l * dir(q(0) + q(1))};
+  };
+  Reacher env;
+  Rng rng(Catch::rngSeed());
+  for (int i = 0; i < 50; ++i) {
+    const Eigen::Vector2d q(uniform(rng, -3, 3), uniform(rng, -2.7, 2.7));
+    const Eigen::Vector2d qd(uniform(rng, -5, 5), uniform(rng, -5, 5));
+    env.setState(vec({q(0), q(1), qd(0), qd(1), 0}));
+    const double eps = 1e-6;
+    const auto a = centres(q + eps * qd), b = centres(q - eps * qd);
+    std::array<double, 3> v2{};
+    for (int k = 0; k < 3; ++k) v2[std::size_t(k)] = ((a[std::size_t(k)] - b[std::size_t(k)]) / (2 * eps)).squaredNorm();
+    const double ke = 0.5 * m * v2[0] + 0.5 * I * qd(0) * qd(0) + 0.5 * m * v2[1] +
+                      0.5 * I * (qd(0) + qd(1)) * (qd(0) + qd(1)) + 0.5 * mf * v2[2];
+    REQUIRE(env.kineticEnergy() == Approx(ke).epsilon(1e-7));
+  }
 }
 
 TEST_CASE("Reacher: with constant torque and no damping, energy gained = torque . angle moved",

@@ -108,6 +108,38 @@ TaskData collectTransitions(Env& env, std::int64_t steps, Policy&& policy,
   return d;
 }
 
+//! The outcome of one episode run by runEpisode().
+struct EpisodeSummary {
+  double totalReward = 0.0;        //!< undiscounted return
+  int steps = 0;                   //!< steps taken
+  bool terminated = false;         //!< the task ended it
+  bool truncated = false;          //!< the time limit ended it
+  bool success = false;            //!< info.success on any step
+  double finalGoalDistance = 0.0;  //!< info.goalDistance after the last step
+};
+
+/**
+ * Runs one episode from reset(rng) to its end with `policy(env, obs, rng)` (actions are clipped
+ * by the environment), for evaluation and for B-Pref's adaptive margin.
+ */
+template <Environment Env, class Policy>
+EpisodeSummary runEpisode(Env& env, Policy&& policy, Rng& rng) {
+  EpisodeSummary s;
+  Observation obs = env.reset(rng);
+  StepResult r;
+  do {
+    r = env.step(Eigen::VectorXd(policy(env, obs, rng)));
+    s.totalReward += r.reward;
+    s.success = s.success || r.info.success;
+    ++s.steps;
+    obs = r.observation;
+  } while (!r.done());
+  s.terminated = r.terminated;
+  s.truncated = r.truncated;
+  s.finalGoalDistance = r.info.goalDistance;
+  return s;
+}
+
 /**
  * Collects one task's data under the behaviour mixture of `options`.  `family` lists the tasks
  * cross-task episodes may aim at (the task itself is excluded; if no other task is left,
