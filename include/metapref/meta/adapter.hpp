@@ -29,6 +29,7 @@
 #include <Eigen/Core>
 
 #include "metapref/core/check.hpp"
+#include "metapref/core/file.hpp"
 #include "metapref/core/random.hpp"
 #include "metapref/meta/checkpoint.hpp"
 #include "metapref/meta/concepts.hpp"
@@ -204,6 +205,24 @@ class FewShotAdapter {
   void reset() { theta_ = meta_; }
 
   /**
+   * Appends the state that changes between updates (the adapted parameters) for a run
+   * checkpoint; the meta-learned start and rates come from the meta checkpoint.
+   */
+  void save(BinaryWriter& w) const {
+    w.put<std::int64_t>(theta_.size());
+    w.putArray(theta_.data(), static_cast<std::size_t>(theta_.size()));
+  }
+  //! Reads what save() wrote; the adapter is changed only if it reads cleanly.
+  void load(BinaryReader& r) {
+    const auto n = r.get<std::int64_t>();
+    if (n != 0 && n != model_.numParams())
+      detail::fail<FormatError>(r.where(), "adapted parameter count", model_.numParams(), n);
+    Vector theta(n);
+    r.getArray(theta.data(), static_cast<std::size_t>(n));
+    theta_ = n == 0 ? meta_ : std::move(theta);
+  }
+
+  /**
    * Resets to the meta-learned parameters and adapts on every labelled comparison.
    * @throws DimensionError if no label is decisive or the widths do not match the model.
    */
@@ -286,6 +305,24 @@ class ContinualAdam {
   const Options& options() const { return options_; }      //!< the options
   const Vector& parameters() const { return theta_; }      //!< the current parameters
   const nn::Adam<Scalar>& optimizer() const { return adam_; }  //!< the persistent Adam
+
+  //! Appends the parameters and the Adam state (for a run checkpoint).
+  void save(BinaryWriter& w) const {
+    w.put<std::int64_t>(theta_.size());
+    w.putArray(theta_.data(), static_cast<std::size_t>(theta_.size()));
+    adam_.save(w);
+  }
+  //! Reads what save() wrote; the updater is changed only if all of it reads cleanly.
+  void load(BinaryReader& r) {
+    const auto n = r.get<std::int64_t>();
+    if (n != model_.numParams()) detail::fail<FormatError>(r.where(), "parameter count", model_.numParams(), n);
+    Vector theta(n);
+    r.getArray(theta.data(), static_cast<std::size_t>(n));
+    nn::Adam<Scalar> adam = adam_;
+    adam.load(r, n);
+    theta_ = std::move(theta);
+    adam_ = std::move(adam);
+  }
 
   //! Trains on every labelled comparison until the target accuracy or the cap.
   UpdateReport update(std::span<const Comparison> labels, Rng& rng) {

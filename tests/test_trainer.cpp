@@ -1,0 +1,255 @@
+// Tests of Algorithm 1's trainer: session accounting (budget, skips, order of sampling,
+// labelling and updating), the SAC oracle path, metrics and label logs, and resume after a kill.
+#include <catch2/catch.hpp>
+
+#include <filesystem>
+#include <fstream>
+
+#include <metapref/env.hpp>
+#include <metapref/meta.hpp>
+#include <metapref/query.hpp>
+#include <metapref/teacher.hpp>
+#include <metapref/trainer.hpp>
+
+using namespace metapref;
+
+namespace {
+
+using SmallNet = nn::Mlp<float, nn::LeakyReLU, nn::Tanh>;
+using SmallModel = RewardModel<SmallNet>;
+
+SmallModel smallModel() { return SmallModel(SmallNet({6, 16, 16, 1}), 2); }
+
+rl::Sac<float>::Options smallSac() {
+  rl::Sac<float>::Options o;
+  o.hidden = {32, 32};
+  o.batchSize = 32;
+  return o;
+}
+
+// A teacher that records what it was asked, answers like the oracle but skips every third query.
+struct RecordingTeacher {
+  std::vector<std::size_t>* sessionSizes;
+  std::vector<int>* events;  // 1 = labelSession called
+  int counter = 0;
+  FeedbackSession labelSession(std::span<const Comparison> q, Rng& rng) {
+    sessionSizes->push_back(q.size());
+    events->push_back(1);
+    FeedbackSession s;
+    ScriptedTeacher oracle;
+    for (const Comparison& c : q) {
+      REQUIRE(c.label == Label::Skipped);  // unlabelled when asked
+      REQUIRE(c.first.hasRewards());
+      s.labels.push_back(++counter % 3 == 0 ? Label::Skipped : oracle.label(c.first, c.second, rng));
+    }
+    return s;
+  }
+};
+
+// An updater wrapper recording how many labels each update saw.
+struct RecordingUpdater {
+  using Model = SmallModel;
+  ContinualAdam<SmallModel> inner;
+  std::vector<std::size_t>* labelCounts;
+  std::vector<int>* events;  // 2 = update called
+  UpdateReport update(std::span<const Comparison> labels, Rng& rng) {
+    labelCounts->push_back(labels.size());
+    events->push_back(2);
+    for (const Comparison& c : labels) REQUIRE(c.label != Label::Skipped);
+    return inner.update(labels, rng);
+  }
+  const SmallModel::Vector& parameters() const { return inner.parameters(); }
+  const SmallModel& model() const { return inner.model(); }
+  void save(BinaryWriter& w) const { inner.save(w); }
+  void load(BinaryReader& r) { inner.load(r); }
+};
+
+PreferenceRLOptions smallRun() {
+  PreferenceRLOptions o;
+  o.totalSteps = 700;
+  o.warmupSteps = 100;
+  o.sessionEvery = 150;
+  o.perSession = 4;
+  o.budget = 10;
+  o.segmentLength = 10;
+  o.evalEvery = 350;
+  o.evalEpisodes = 1;
+  o.checkpointEvery = 200;
+  o.seed = 3;
+  return o;
+}
+
+AnyEnvironment pointMassOn(const Task& goal) {
+  AnyEnvironment env = makeEnvironment("point_mass");
+  env.setTask(goal);
+  return env;
+}
+
+std::filesystem::path freshDir(const std::string& name) {
+  auto d = std::filesystem::temp_directory_path() / ("metapref_test_trainer_" + name);
+  std::filesystem::remove_all(d);
+  return d;
+}
+
+using Pebble = ContinualAdam<SmallModel>;
+using Trainer = PreferenceRL<AnyEnvironment, Pebble, query::DisagreementSampler, ScriptedTeacher>;
+
+Trainer makePebble(const std::filesystem::path& dir, std::uint64_t seed = 3) {
+  Rng init(seed + 100);
+  auto opts = smallRun();
+  opts.seed = seed;
+  return Trainer(pointMassOn({-0.75, 0.8}), smallSac(),
+                 Pebble::fromRandom(smallModel(), init, {.maxEpochs = 20}),
+                 query::QuerySchedule<query::DisagreementSampler>(query::DisagreementSampler(query::PoolOptions{})), ScriptedTeacher{},
+                 opts, dir);
+}
+
+std::vector<std::string> readLines(const std::filesystem::path& p) {
+  std::ifstream in(p);
+  std::vector<std::string> out;
+  for (std::string l; std::getline(in, l);) out.push_back(l);
+  return out;
+}
+
+std::string withoutWallTime(const std::string& csvLine) { return csvLine.substr(0, csvLine.rfind(',')); }
+
+}  // namespace
+
+TEST_CASE("PreferenceRL: sessions, budget, skips and the order of sampling, labelling and updating", "[trainer]") {
+  std::vector<std::size_t> sizes, counts;
+  std::vector<int> events;
+  Rng init(1);
+  using T = PreferenceRL<AnyEnvironment, RecordingUpdater, query::UniformSampler, RecordingTeacher>;
+  T trainer(pointMassOn({1.0, 0.0}), smallSac(),
+            RecordingUpdater{Pebble::fromRandom(smallModel(), init, {.maxEpochs = 5}), &counts, &events},
+            query::QuerySchedule<query::UniformSampler>{}, RecordingTeacher{&sizes, &events}, smallRun());
+  const RunSummary s = trainer.run();
+  // Sessions at steps 100, 250, 400 (the budget of 10 is then spent: 4 + 4 + 2).
+  REQUIRE(sizes == std::vector<std::size_t>{4, 4, 2});
+  CHECK(s.sessions == 3);
+  CHECK(s.queriesAsked == 10);
+  CHECK(s.queriesSkipped == 3);  // the 3rd, 6th and 9th answers
+  CHECK(s.queriesLabelled == 7);
+  CHECK(trainer.labels().size() == 7);
+  // Each session: label, then update on every label so far.
+  CHECK(events == std::vector<int>{1, 2, 1, 2, 1, 2});
+  CHECK(counts == std::vector<std::size_t>{3, 6, 7});
+  CHECK(s.envSteps == 700);
+  CHECK(trainer.agent().updates() == 600);  // one per step after the warm-up
+}
+
+TEST_CASE("PreferenceRL: the SAC oracle asks nothing and logs evaluations", "[trainer]") {
+  const auto dir = freshDir("sac");
+  Trainer trainer(pointMassOn({-0.75, 0.8}), smallSac(), std::nullopt,
+                  query::QuerySchedule<query::DisagreementSampler>(query::DisagreementSampler(query::PoolOptions{})), ScriptedTeacher{},
+                  smallRun(), dir);
+  const RunSummary s = trainer.run();
+  CHECK(s.queriesAsked == 0);
+  CHECK(s.sessions == 0);
+  const auto lines = readLines(dir / "metrics.csv");
+  REQUIRE(lines.size() == 3);  // header + evaluations at 350 and 700
+  CHECK(lines[0] == MetricsRow::header());
+  CHECK(lines[1].rfind("350,0,0,0,", 0) == 0);
+  CHECK(lines[2].rfind("700,0,0,0,", 0) == 0);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("PreferenceRL: a run killed mid-way and restarted ends as an uninterrupted run", "[trainer][resume]") {
+  const auto dirA = freshDir("resumeA"), dirB = freshDir("resumeB");
+  Trainer a = makePebble(dirA);
+  const RunSummary sa = a.run();
+  {
+    Trainer b = makePebble(dirB);
+    b.stopAtStep(333);  // "killed" after the checkpoint at 300, before the evaluation at 350
+    const RunSummary partial = b.run();
+    CHECK(partial.stoppedEarly);
+    CHECK(partial.envSteps == 333);
+  }
+  Trainer b2 = makePebble(dirB);
+  const RunSummary sb = b2.run();
+  CHECK(sb.resumed);
+  CHECK(sb.envSteps == sa.envSteps);
+  CHECK(sb.queriesAsked == sa.queriesAsked);
+  CHECK(sb.queriesLabelled == sa.queriesLabelled);
+  CHECK((b2.agent().actorParameters().array() == a.agent().actorParameters().array()).all());
+  CHECK((b2.agent().criticParameters().array() == a.agent().criticParameters().array()).all());
+  CHECK((b2.updater()->parameters().array() == a.updater()->parameters().array()).all());
+  REQUIRE(b2.labels().size() == a.labels().size());
+  for (std::size_t i = 0; i < a.labels().size(); ++i) {
+    CHECK(b2.labels()[i].label == a.labels()[i].label);
+    CHECK(b2.labels()[i].first.start == a.labels()[i].first.start);
+  }
+  const auto la = readLines(dirA / "metrics.csv"), lb = readLines(dirB / "metrics.csv");
+  REQUIRE(la.size() == lb.size());  // no duplicated or missing rows
+  for (std::size_t i = 1; i < la.size(); ++i) CHECK(withoutWallTime(la[i]) == withoutWallTime(lb[i]));
+  CHECK(readLines(dirA / "labels.log") == readLines(dirB / "labels.log"));
+  std::filesystem::remove_all(dirA);
+  std::filesystem::remove_all(dirB);
+}
+
+TEST_CASE("PreferenceRL: answers in the label log are replayed, not asked again", "[trainer][resume]") {
+  const auto dir = freshDir("replay");
+  std::vector<std::size_t> sizes, counts;
+  std::vector<int> events;
+  auto make = [&](std::int64_t stopAt) {
+    Rng init(1);
+    auto o = smallRun();
+    o.checkpointEvery = 0;  // checkpoints only after sessions
+    using T = PreferenceRL<AnyEnvironment, RecordingUpdater, query::UniformSampler, RecordingTeacher>;
+    T t(pointMassOn({1.0, 0.0}), smallSac(),
+        RecordingUpdater{Pebble::fromRandom(smallModel(), init, {.maxEpochs = 5}), &counts, &events},
+        query::QuerySchedule<query::UniformSampler>{}, RecordingTeacher{&sizes, &events}, o, dir);
+    t.stopAtStep(stopAt);
+    return t.run();
+  };
+  make(300);  // sessions at 100 and 250 answered; checkpoint after 250
+  REQUIRE(sizes.size() == 2);
+  // Simulate a crash after the session at 250 was answered but before its checkpoint: drop the
+  // checkpoint back to the one after the first session by rerunning into a fresh folder copy.
+  std::filesystem::remove(dir / "checkpoint.bin");
+  sizes.clear();
+  const RunSummary s = make(-1);
+  // The sessions at 100 and 250 were in the log: the teacher is asked only at 400.
+  CHECK(sizes == std::vector<std::size_t>{2});
+  CHECK(s.queriesAsked == 10);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("LabelLog: a torn last line is dropped and the log resumes", "[trainer]") {
+  const auto dir = freshDir("labellog");
+  std::filesystem::create_directories(dir);
+  const auto path = dir / "labels.log";
+  {
+    LabelLog log(path);
+    log.append(0, 0, {Label::SecondPreferred, 5, 9});
+    log.append(0, 1, {Label::Skipped, 7, 11});
+  }
+  {
+    std::ofstream torn(path, std::ios::app);
+    torn << "1 0 1 3";  // crash mid-write: no newline
+  }
+  LabelLog log(path);
+  CHECK(log.size() == 2);
+  REQUIRE(log.find(0, 0));
+  CHECK(log.find(0, 0)->label == Label::SecondPreferred);
+  CHECK(log.find(0, 0)->secondStart == 9);
+  CHECK(!log.find(1, 0));
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("PreferenceRLOptions: bad options throw clear errors", "[trainer][errors]") {
+  PreferenceRLOptions o;
+  o.perSession = 0;
+  CHECK_THROWS_WITH(o.validate(), Catch::Matchers::Contains("perSession, expected >= 1, got 0"));
+  o = {};
+  o.budget = -1;
+  CHECK_THROWS_AS(o.validate(), InvalidArgument);
+  Rng init(1);
+  // A reward model whose input width does not match the environment's.
+  using BadNet = nn::Mlp<float, nn::LeakyReLU, nn::Tanh>;
+  using BadModel = RewardModel<BadNet>;
+  using T = PreferenceRL<AnyEnvironment, ContinualAdam<BadModel>, query::UniformSampler, ScriptedTeacher>;
+  CHECK_THROWS_WITH(T(pointMassOn({1.0, 0.0}), smallSac(),
+                      ContinualAdam<BadModel>::fromRandom(BadModel(BadNet({5, 4, 1}), 1), init), query::QuerySchedule<query::UniformSampler>{}, ScriptedTeacher{}, smallRun()),
+                    Catch::Matchers::Contains("reward model input width (obs + action), expected 6, got 5"));
+}
