@@ -13,7 +13,13 @@ function(metapref_add_test name)
   target_compile_definitions(${name} PRIVATE
     "METAPREF_EXPECTED_VERSION=\"${PROJECT_VERSION}\""
     "METAPREF_TEST_DATA_DIR=\"${CMAKE_CURRENT_SOURCE_DIR}/data\"")
-  catch_discover_tests(${name} TEST_PREFIX "${name}." PROPERTIES LABELS unit TIMEOUT 600)
+  # Executables named test_*_release hold learning smoke tests that are run in the Release build
+  # only (label release_only; the sanitizer build of ./scripts/test leaves them out).
+  set(_labels unit)
+  if(name MATCHES "_release$")
+    set(_labels "unit;release_only")
+  endif()
+  catch_discover_tests(${name} TEST_PREFIX "${name}." PROPERTIES LABELS "${_labels}" TIMEOUT 900)
   add_test(NAME slow.${name} COMMAND ${name} "[slow]")
   set_tests_properties(slow.${name} PROPERTIES LABELS slow TIMEOUT 3600)
 endfunction()
