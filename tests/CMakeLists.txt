@@ -17,7 +17,7 @@ function(metapref_add_test name)
   # only (label release_only; the sanitizer build of ./scripts/test leaves them out).
   set(_labels unit)
   if(name MATCHES "_release$")
-    set(_labels "unit;release_only")
+    set(_labels release_only)
   endif()
   catch_discover_tests(${name} TEST_PREFIX "${name}." PROPERTIES LABELS "${_labels}" TIMEOUT 900)
   add_test(NAME slow.${name} COMMAND ${name} "[slow]")
