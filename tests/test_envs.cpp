@@ -564,7 +564,8 @@ TEST_CASE("Tasks: compare, print and serialize; families list 16/2, 16/2, 12/1 t
   const Task a{-0.75, 0.8}, b{-0.75, 0.8}, c{0.8, -0.75};
   CHECK(a == b);
   CHECK_FALSE(a == c);
-  CHECK(a.toString() == "(-0.75, 0.80000000000000004)");
+  CHECK(a.toString() == "(-0.75, 0.8)");
+  CHECK(Task{0.1 + 0.2}.toString() == "(0.30000000000000004)");
   BinaryWriter w;
   a.write(w);
   c.write(w);

@@ -7,6 +7,7 @@
  * @code
  *   Eigen::VectorXd reset(Rng& rng);                 // first observation of a new episode
  *   StepResult      step(const Eigen::VectorXd& a);  // clip a to the bounds, advance one step
+ *   Observation     observation();                   // the current observation
  *   Eigen::Index    observationDim(), actionDim();
  *   Eigen::VectorXd actionLow(), actionHigh(), observationLow(), observationHigh();
  *   const Task&     task();  void setTask(const Task&);
@@ -32,12 +33,13 @@
 #ifndef METAPREF_ENVS_CONCEPTS_HPP
 #define METAPREF_ENVS_CONCEPTS_HPP
 
+#include <charconv>
 #include <cmath>
 #include <concepts>
 #include <cstdint>
 #include <initializer_list>
 #include <optional>
-#include <sstream>
+#include <ostream>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -89,14 +91,17 @@ struct Task {
   double operator[](std::size_t i) const { return params[i]; }
   friend bool operator==(const Task&, const Task&) = default;
 
-  //! "(p0, p1, ...)" with full precision.
+  //! "(p0, p1, ...)", each number in its shortest form that reads back exactly.
   std::string toString() const {
-    std::ostringstream os;
-    os.precision(17);
-    os << '(';
-    for (std::size_t i = 0; i < params.size(); ++i) os << (i ? ", " : "") << params[i];
-    os << ')';
-    return os.str();
+    std::string out = "(";
+    for (std::size_t i = 0; i < params.size(); ++i) {
+      if (i) out += ", ";
+      char buf[32];
+      const auto res = std::to_chars(buf, buf + sizeof buf, params[i]);
+      out.append(buf, res.ptr);
+    }
+    out += ')';
+    return out;
   }
   friend std::ostream& operator<<(std::ostream& os, const Task& t) { return os << t.toString(); }
 
