@@ -29,17 +29,12 @@
 #include "metapref/core.hpp"
 #include "metapref/nn.hpp"
 #include "metapref/preference.hpp"
-#if __has_include("metapref/env.hpp")
 #include "metapref/env.hpp"
-#endif
-#if __has_include("metapref/data.hpp")
 #include "metapref/data.hpp"
-#endif
-#if __has_include("metapref/teacher.hpp")
 #include "metapref/teacher.hpp"
-#endif
-#if __has_include("metapref/meta.hpp")
 #include "metapref/meta.hpp"
-#endif
+#include "metapref/rl.hpp"
+#include "metapref/query.hpp"
+#include "metapref/trainer.hpp"
 
 #endif
