@@ -42,6 +42,7 @@
 #include "metapref/meta/maml.hpp"
 #include "metapref/meta/task_set.hpp"
 #include "metapref/meta/types.hpp"
+#include "metapref/nn/init.hpp"
 #include "metapref/nn/optimizer.hpp"
 
 namespace metapref {
