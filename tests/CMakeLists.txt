@@ -3,6 +3,9 @@ include(Catch)
 
 add_library(metapref_catch_main OBJECT catch_main.cpp)
 target_link_libraries(metapref_catch_main PUBLIC Catch2::Catch2)
+# Built as C++20 like the tests (clang would otherwise compile it as C++14, and string_view
+# printing would not link).
+target_compile_features(metapref_catch_main PUBLIC cxx_std_20)
 
 # One test executable per module: every tests/test_<module>.cpp becomes test_<module>.
 # Tests tagged [.slow] are hidden from the default run; the ctest entry slow.<module> runs them
