@@ -145,6 +145,21 @@ static_assert(MetaLearner<Maml<>, RewardModel<>> && MetaLearner<Maml<FirstOrder,
               MetaLearner<Reptile<>, RewardModel<>>);
 static_assert(!InnerLrPolicy<int>);
 
+TEST_CASE("PerTensorLr: the paper's network has 8 rates shared by the 3 members", "[meta]") {
+  const auto model = RewardModel<>::paper(43);
+  const RateLayout l = RateLayout::of(model, 2);
+  CHECK(PerTensorLr().numRates(l) == 8);
+  CHECK(PerTensorPerStepLr().numRates(l) == 16);
+  CHECK(PerParameterLr().numRates(l) == model.numParams());
+  CHECK(FixedLr().numRates(l) == 1);
+  Eigen::Index covered = 0;
+  PerTensorLr().forEachSegment(l, 0, [&](Eigen::Index, Eigen::Index n, Eigen::Index r, bool) {
+    covered += n;
+    CHECK(r < 8);
+  });
+  CHECK(covered == model.numParams());
+}
+
 TEST_CASE("Maml: second-order meta-gradient matches central differences, fixed rate", "[meta][gradient]") {
   checkPolicy(FixedLr({.learningRate = 0.4}));
 }
@@ -463,6 +478,7 @@ TEST_CASE("MetaTrainer checkpoints: round trip continues bit-identically", "[met
   a.save(path);
   auto b = smallTrainer();
   b.load(path);
+  const Eigen::VectorXf saved = b.parameters();
   CHECK(b.parameters().cwiseEqual(a.parameters()).all());
   CHECK(b.rateParameters().cwiseEqual(a.rateParameters()).all());
   CHECK(b.outerSteps() == a.outerSteps());
@@ -474,6 +490,9 @@ TEST_CASE("MetaTrainer checkpoints: round trip continues bit-identically", "[met
   CHECK(a.step(mb) == b.step(mb));
   CHECK(b.parameters().cwiseEqual(a.parameters()).all());
   CHECK(b.rateParameters().cwiseEqual(a.rateParameters()).all());
+  // Init reads the meta-learned start from the same file.
+  auto init = ContinualAdam<SmallModel>::fromCheckpoint(SmallModel(SmallNet({4, 8, 1}), 2), path);
+  CHECK(init.parameters().cwiseEqual(saved).all());
   // The adapter reads the same file.
   auto adapter = FewShotAdapter<SmallModel>::fromCheckpoint(SmallModel(SmallNet({4, 8, 1}), 2), path);
   CHECK(adapter.metaParameters().size() == a.parameters().size());

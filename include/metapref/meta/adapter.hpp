@@ -140,6 +140,7 @@ class FewShotAdapter {
     double fallbackLearningRate = 3e-4; //!< the fallback Adam's learning rate
     int maxEpochs = 1000;               //!< cap on epochs in all
     int threads = 1;                    //!< member-parallel threads
+    bool persistentFallbackAdam = false;  //!< keep the fallback's moments across updates (the authors' code)
     void validate() const {
       constexpr std::string_view where = "metapref::FewShotAdapter::Options::validate()";
       detail::validateUpdaterCommon(where, minibatch, targetAccuracy, maxEpochs, threads);
@@ -201,6 +202,7 @@ class FewShotAdapter {
   const Vector& parameters() const { return theta_; }         //!< the current (adapted) parameters
   const Vector& metaParameters() const { return meta_; }      //!< the meta-learned start
   const Vector& innerRates() const { return rates_; }         //!< the effective rates a
+  const nn::Adam<Scalar>& fallbackOptimizer() const { return fallback_; }  //!< the Adam fallback
   //! Back to the meta-learned parameters.
   void reset() { theta_ = meta_; }
 
@@ -231,13 +233,13 @@ class FewShotAdapter {
     reset();
     UpdateReport report;
     int sgdSteps = 0;
-    nn::Adam<Scalar> adam({.learningRate = options_.fallbackLearningRate});
+    if (!options_.persistentFallbackAdam) fallback_ = nn::Adam<Scalar>({.learningRate = options_.fallbackLearningRate});
     while (report.epochs < options_.maxEpochs) {
       if (!report.fellBackToAdam && report.epochs >= options_.epochsBeforeFallback) report.fellBackToAdam = true;
       detail::EpochStats st;
       if (report.fellBackToAdam) {
         st = runner_.run(model_, theta_, labels, options_.minibatch, rng,
-                         [&](Vector& th, const Vector& g) { adam.step(th, g); });
+                         [&](Vector& th, const Vector& g) { fallback_.step(th, g); });
       } else {
         st = runner_.run(model_, theta_, labels, options_.minibatch, rng, [&](Vector& th, const Vector& g) {
           detail::innerStep(policy_, layout_, sgdSteps++, rates_.data(), th.data(), g.data(), th.data());
@@ -257,6 +259,7 @@ class FewShotAdapter {
   Options options_;
   RateLayout layout_;
   Vector meta_, rho_, rates_, theta_;
+  nn::Adam<Scalar> fallback_{{.learningRate = options_.fallbackLearningRate}};
   detail::EpochRunner<Model> runner_;
 };
 
@@ -299,6 +302,17 @@ class ContinualAdam {
   static ContinualAdam fromRandom(Model model, Rng& rng, Options options = {}, const Init& init = {}) {
     Vector start = model.initialParameters(rng, init);
     return ContinualAdam(std::move(model), std::move(start), options);
+  }
+
+  /**
+   * Init: the meta-learned start read from a MetaTrainer checkpoint (its rates are not used).
+   * @throws FormatError if the file is damaged or its architecture is not `model`'s.
+   */
+  static ContinualAdam fromCheckpoint(Model model, const std::filesystem::path& path, Options options = {}) {
+    MetaCheckpoint<Scalar> c = loadMetaCheckpoint<Scalar>(path);
+    checkArchitecture("metapref::ContinualAdam::fromCheckpoint(`" + path.string() + "`)", ModelArchitecture::of(model),
+                      c.architecture);
+    return ContinualAdam(std::move(model), std::move(c.theta), options);
   }
 
   const Model& model() const { return model_; }            //!< the reward model
