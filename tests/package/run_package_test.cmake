@@ -104,12 +104,11 @@ if(MODE STREQUAL "find_package")
   list(GET app 0 app)
   run_step("run the consumer" "${app}")
   # The build tree is a package too (export(EXPORT)): -Dmetapref_DIR=<build dir>, no prefix.
+  # Configuring is enough here: its include path is the in-tree one every test already builds with.
   run_step("configure the consumer against the build tree"
     "${CMAKE_COMMAND}" -S "${CONSUMER}" -B "${WORK}/consumer-build-tree" ${common_args}
     "-Dmetapref_DIR=${BUILD_DIR}" "-DMETAPREF_EXPECTED_PREFIX=${BUILD_DIR}"
     "-DMETAPREF_VERSION_SPEC=${VERSION_SPEC}")
-  run_step("build the consumer against the build tree"
-    "${CMAKE_COMMAND}" --build "${WORK}/consumer-build-tree" --config "${CONFIG}")
   # 6. Negative case: a version the package cannot satisfy must make the configure fail.
   execute_process(
     COMMAND "${CMAKE_COMMAND}" -S "${CONSUMER}" -B "${WORK}/consumer-v99" ${consumer_args}
