@@ -1,0 +1,153 @@
+/**
+ * @file teacher/render.hpp
+ * @brief What a person sees of a segment: scenes rebuilt from observations, and text plots.
+ *        MIT License.
+ *
+ * Replay buffers keep observations, not scenes.  For the built-in planar tasks whose state is
+ * (observation, step counter) - the point masses (x, y, vx, vy) and the reacher (q1, q2, qd1,
+ * qd2) - the observation pins the state down, so `sceneFunction(env)` rebuilds each step's scene
+ * with env.setState([obs, 0]).scene().withoutGoal().  For any other environment (the cheetah
+ * and the Panda tasks keep positions that their observation leaves out) it returns no scene, and
+ * the teachers show a message instead of a drawing.  The goal is always removed: a person
+ * labelling for an unknown task judges the behaviour and never reads the answer off the screen.
+ *
+ * `textPlot()` draws the scenes of one segment in a character grid (top-down for point masses,
+ * the arm pose sequence for arms):
+ *   `#` walls, `.` the path of the first body, `S` / `E` its first and last position,
+ *   `a`..`d` the links at four times through the segment (`d` the last), `o` bodies at the end.
+ */
+#ifndef METAPREF_TEACHER_RENDER_HPP
+#define METAPREF_TEACHER_RENDER_HPP
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "metapref/core/check.hpp"
+#include "metapref/envs/concepts.hpp"
+#include "metapref/preference/segment.hpp"
+
+namespace metapref {
+
+//! Scene of one step from its observation, or std::nullopt when it cannot be rebuilt.
+using SceneFunction = std::function<std::optional<Scene>(const Eigen::VectorXd& observation)>;
+
+/**
+ * A SceneFunction for `env` (copied): rebuilds the scene when the environment's state is the
+ * observation plus a step counter, and returns std::nullopt otherwise (or when the observation
+ * is not a valid state).  Goals are stripped.
+ */
+template <Environment Env>
+SceneFunction sceneFunction(const Env& env) {
+  const bool rebuildable = env.state().size() == env.observationDim() + 1;
+  return [copy = env, rebuildable](const Eigen::VectorXd& obs) mutable -> std::optional<Scene> {
+    if (!rebuildable || obs.size() != copy.observationDim()) return std::nullopt;
+    Eigen::VectorXd s(obs.size() + 1);
+    s << obs, 0.0;
+    try {
+      copy.setState(s);
+    } catch (const Error&) {
+      return std::nullopt;
+    }
+    return copy.scene().withoutGoal();
+  };
+}
+
+//! A SceneFunction that never draws anything (the teachers show a message).
+inline SceneFunction noScenes() {
+  return [](const Eigen::VectorXd&) -> std::optional<Scene> { return std::nullopt; };
+}
+
+/**
+ * The scenes of every step of `segment`, goals removed; empty when any step has no scene (or
+ * `scenes` is empty).
+ */
+inline std::vector<Scene> segmentScenes(const Segment& segment, const SceneFunction& scenes) {
+  std::vector<Scene> out;
+  if (!scenes) return out;
+  out.reserve(static_cast<std::size_t>(segment.length()));
+  for (Eigen::Index t = 0; t < segment.length(); ++t) {
+    std::optional<Scene> s = scenes(segment.observations.row(t).transpose());
+    if (!s) return {};
+    s->goal.reset();
+    out.push_back(std::move(*s));
+  }
+  return out;
+}
+
+/**
+ * A width x height character drawing of a segment's scenes (see the file comment for the
+ * symbols).  An empty `scenes` gives a box with "(no drawing for this task)".
+ */
+inline std::vector<std::string> textPlot(const std::vector<Scene>& scenes, int width = 30, int height = 15) {
+  constexpr std::string_view where = "metapref::textPlot()";
+  detail::checkRange(where, "width", width, 12, 400);
+  detail::checkRange(where, "height", height, 3, 200);
+  std::vector<std::string> grid(static_cast<std::size_t>(height), std::string(static_cast<std::size_t>(width), ' '));
+  if (scenes.empty()) {
+    const std::string msg = "(no drawing)";
+    grid[static_cast<std::size_t>(height / 2)].replace(0, std::min<std::size_t>(msg.size(), grid[0].size()), msg, 0,
+                                                       std::min<std::size_t>(msg.size(), grid[0].size()));
+    return grid;
+  }
+  const Eigen::Vector2d lo = scenes.front().lower, hi = scenes.front().upper;
+  const Eigen::Vector2d span = (hi - lo).cwiseMax(1e-9);
+  auto put = [&](const Eigen::Vector2d& p, char c) {
+    const double fx = (p.x() - lo.x()) / span.x(), fy = (p.y() - lo.y()) / span.y();
+    if (!std::isfinite(fx) || !std::isfinite(fy)) return;
+    const int col = std::clamp(static_cast<int>(std::floor(fx * width)), 0, width - 1);
+    const int row = std::clamp(height - 1 - static_cast<int>(std::floor(fy * height)), 0, height - 1);
+    grid[static_cast<std::size_t>(row)][static_cast<std::size_t>(col)] = c;
+  };
+  auto line = [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b, char c) {
+    const int n = 2 * std::max(width, height);
+    for (int i = 0; i <= n; ++i) put(a + (b - a) * (static_cast<double>(i) / n), c);
+  };
+  for (const SceneSegment& w : scenes.front().walls) line(w.from, w.to, '#');
+  for (const Scene& s : scenes)
+    if (!s.bodies.empty()) put(s.bodies.front().center, '.');
+  const std::size_t n = scenes.size();
+  const int poses = static_cast<int>(std::min<std::size_t>(4, n));
+  for (int k = 0; k < poses; ++k) {
+    const std::size_t t = poses == 1 ? n - 1 : (n - 1) * static_cast<std::size_t>(k) / static_cast<std::size_t>(poses - 1);
+    const char c = static_cast<char>('a' + (4 - poses) + k);
+    for (const SceneSegment& l : scenes[t].links) line(l.from, l.to, c);
+  }
+  for (const SceneCircle& b : scenes.back().bodies) put(b.center, 'o');
+  if (!scenes.front().bodies.empty()) put(scenes.front().bodies.front().center, 'S');
+  if (!scenes.back().bodies.empty()) put(scenes.back().bodies.front().center, 'E');
+  return grid;
+}
+
+//! Two plots side by side with titles and a frame, as one printable block.
+inline std::string sideBySide(const std::vector<std::string>& left, const std::vector<std::string>& right,
+                              std::string_view leftTitle = "1: left", std::string_view rightTitle = "2: right") {
+  const std::size_t w = left.empty() ? 0 : left.front().size();
+  const std::size_t rw = right.empty() ? 0 : right.front().size();
+  auto title = [](std::string_view t, std::size_t width) {
+    std::string s(t.substr(0, width));
+    s.resize(width, ' ');
+    return s;
+  };
+  std::ostringstream os;
+  os << ' ' << title(leftTitle, w) << "    " << title(rightTitle, rw) << "\n";
+  os << '+' << std::string(w, '-') << "+  +" << std::string(rw, '-') << "+\n";
+  const std::size_t rows = std::max(left.size(), right.size());
+  for (std::size_t r = 0; r < rows; ++r) {
+    os << '|' << (r < left.size() ? left[r] : std::string(w, ' ')) << "|  |"
+       << (r < right.size() ? right[r] : std::string(rw, ' ')) << "|\n";
+  }
+  os << '+' << std::string(w, '-') << "+  +" << std::string(rw, '-') << "+\n";
+  return os.str();
+}
+
+}  // namespace metapref
+
+#endif
