@@ -2,6 +2,52 @@
 // differences (double), the squashed-Gaussian log-prob, targets, Polyak cadence, temperature,
 // determinism across seeds and threads, checkpoint continuation, the running standard deviation,
 // the state-entropy reward, learned-reward sources, and SAC learning a small control task.
+// Allocation accounting for the "an update allocates nothing" test: Eigen's own malloc check
+// (EIGEN_RUNTIME_NO_MALLOC, reported through a counting eigen_assert so that it works in
+// Release) and a counting global operator new for the standard containers.
+#include <atomic>
+#include <cstdlib>
+#include <new>
+namespace alloc_count {
+inline std::atomic<long> eigenAssertFailures{0};
+inline std::atomic<long> newCalls{0};
+inline std::atomic<bool> counting{false};
+}  // namespace alloc_count
+#define EIGEN_RUNTIME_NO_MALLOC
+#define eigen_assert(x)                                     \
+  do {                                                      \
+    if (!(x)) alloc_count::eigenAssertFailures.fetch_add(1); \
+  } while (false)
+
+// AddressSanitizer owns operator new itself (replacing it there breaks its bookkeeping), so the
+// sanitizer build counts only Eigen's allocations.
+#if defined(__SANITIZE_ADDRESS__)
+#define METAPREF_TEST_COUNT_NEW 0
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define METAPREF_TEST_COUNT_NEW 0
+#endif
+#endif
+#ifndef METAPREF_TEST_COUNT_NEW
+#define METAPREF_TEST_COUNT_NEW 1
+#endif
+#if METAPREF_TEST_COUNT_NEW
+void* operator new(std::size_t n) {
+  if (alloc_count::counting.load()) alloc_count::newCalls.fetch_add(1);
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"  // new above is malloc: free is right
+#endif
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+#endif
+
 #include <catch2/catch.hpp>
 
 #include <chrono>
@@ -477,6 +523,49 @@ TEST_CASE("Sac: resetCritic gives fresh critics, equal targets and a fresh criti
   CHECK(sac.criticOptimizer().steps() == 0);
   CHECK(sac.actorParameters() == actor);
   CHECK(sac.actorOptimizer().steps() == 3);
+}
+
+TEST_CASE("Sac: an update allocates nothing once its workspaces are sized (one thread)", "[rl][sac]") {
+  using Model = RewardModel<nn::Mlp<float, nn::LeakyReLU, nn::Tanh>>;
+  Rng rng(45);
+  rl::Sac<float>::Options o;
+  o.hidden = {32, 32};
+  o.batchSize = 64;
+  rl::Sac<float> sac(3, 2, o, rng);
+  rl::ReplayBuffer<float> buffer(3, 2, {.capacity = 500});
+  for (int t = 0; t < 500; ++t) {
+    Eigen::VectorXd s = test::randomMatrix(3, 1, rng).col(0);
+    buffer.add(s, sac.act(s, rng), s(0), 0.5 * s, t % 37 == 0, t % 50 == 49);
+  }
+  const Model model(nn::Mlp<float, nn::LeakyReLU, nn::Tanh>({5, 16, 1}), 3);
+  rl::LearnedReward<Model> learned(model, model.initialParameters(rng), {.scale = 2.0, .shift = -2.0});
+  rl::TrueReward truth;
+  auto countAllocations = [&](auto& source) {
+    for (int i = 0; i < 2; ++i) sac.update(buffer, source, rng);  // sizes everything
+    Eigen::internal::set_is_malloc_allowed(false);
+    alloc_count::eigenAssertFailures = 0;
+    alloc_count::newCalls = 0;
+    alloc_count::counting = true;
+    for (int i = 0; i < 5; ++i) sac.update(buffer, source, rng);
+    alloc_count::counting = false;
+    Eigen::internal::set_is_malloc_allowed(true);
+    return alloc_count::eigenAssertFailures.load() + alloc_count::newCalls.load();
+  };
+  CHECK(countAllocations(truth) == 0);
+  CHECK(countAllocations(learned) == 0);
+  // The accounting itself works: a fresh matrix is caught.
+  Eigen::internal::set_is_malloc_allowed(false);
+  alloc_count::eigenAssertFailures = 0;
+  { Eigen::MatrixXf m(10, 10); m.setZero(); }
+  Eigen::internal::set_is_malloc_allowed(true);
+  CHECK(alloc_count::eigenAssertFailures.load() > 0);
+#if METAPREF_TEST_COUNT_NEW
+  alloc_count::newCalls = 0;
+  alloc_count::counting = true;
+  { std::vector<int> v(10); v[3] = 1; }
+  alloc_count::counting = false;
+  CHECK(alloc_count::newCalls.load() > 0);
+#endif
 }
 
 // ---------------------------------------------------------------- state entropy

@@ -24,10 +24,12 @@
 #include <cmath>
 #include <concepts>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
 #include "metapref/core/check.hpp"
+#include "metapref/core/parallel.hpp"
 #include "metapref/core/random.hpp"
 #include "metapref/rl/replay_buffer.hpp"
 
@@ -55,8 +57,8 @@ enum class RewardMode {
 };
 
 /**
- * The ensemble-mean reward of a preference reward model (metapref::RewardModel or anything with
- * its rewards(theta, X, out, ws) member), scaled and shifted.
+ * The ensemble-mean reward of a preference reward model (metapref::RewardModel: its ensemble(),
+ * members(), numParams(), inputDim() and threads()), scaled and shifted.
  * @tparam Model the reward model type.
  */
 template <class Model>
@@ -177,10 +179,18 @@ class LearnedReward {
     if (out_.rows() != rows || out_.cols() != model_.members()) out_.resize(rows, model_.members());
     if (values_.size() != rows) values_.resize(rows);
   }
-  // values_ = c * mean_e r_e(inputs_) + b
+  // values_ = c * mean_e r_e(inputs_) + b, through the members' unchecked kernels (theta was
+  // checked by setParameters() and the buffer's rows by ReplayBuffer::add()), so that a batch
+  // allocates nothing once the workspaces are sized.
   void evaluate() {
-    model_.rewards(theta_, inputs_, out_, ws_);
-    const double inv = 1.0 / static_cast<double>(model_.members());
+    const auto& net = model_.ensemble().net();
+    const Eigen::Index E = model_.members(), P = net.numParams();
+    memberWs_.resize(static_cast<std::size_t>(E));
+    parallelFor(static_cast<int>(E), model_.threads(), [&](int e) {
+      net.forwardUnchecked(theta_.data() + e * P, inputs_, memberWs_[static_cast<std::size_t>(e)]);
+    });
+    for (Eigen::Index e = 0; e < E; ++e) out_.col(e) = memberWs_[static_cast<std::size_t>(e)].output().col(0);
+    const double inv = 1.0 / static_cast<double>(E);
     for (Eigen::Index r = 0; r < out_.rows(); ++r) {
       double s = 0.0;
       for (Eigen::Index e = 0; e < out_.cols(); ++e) s += static_cast<double>(out_(r, e));
@@ -193,7 +203,7 @@ class LearnedReward {
   ModelVector theta_;
   ModelMatrix inputs_, out_;
   Eigen::VectorXd values_;
-  typename Model::Workspace ws_;
+  std::vector<typename Model::Network::Workspace> memberWs_;
 };
 
 }  // namespace metapref::rl

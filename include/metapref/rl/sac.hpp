@@ -202,7 +202,7 @@ class Sac {
    */
   template <class D>
   void act(const Eigen::MatrixBase<D>& observation, Rng& rng, Eigen::Ref<Eigen::VectorXd> action) {
-    loadObservation("act", observation, action);
+    loadObservation("metapref::rl::Sac::act()", observation, action);
     for (Eigen::Index j = 0; j < actDim_; ++j) actNoise_(0, j) = static_cast<S>(normal(rng));
     sampleActions(actor_.data(), actObs_, actNoise_, actWs_, actA_, actLogPi_, actStd_, actDLogStd_);
     for (Eigen::Index j = 0; j < actDim_; ++j) action(j) = static_cast<double>(actA_(0, j));
@@ -216,7 +216,7 @@ class Sac {
   //! Evaluation action tanh(mu) (deterministic).
   template <class D>
   void evaluate(const Eigen::MatrixBase<D>& observation, Eigen::Ref<Eigen::VectorXd> action) {
-    loadObservation("evaluate", observation, action);
+    loadObservation("metapref::rl::Sac::evaluate()", observation, action);
     actorNet_.forwardUnchecked(actor_.data(), actObs_, actWs_);
     for (Eigen::Index j = 0; j < actDim_; ++j) action(j) = std::tanh(static_cast<double>(actWs_.output()(0, j)));
   }
@@ -231,7 +231,7 @@ class Sac {
    * The policy at rows of observations: mean mu and bounded log-std (n x act_dim each).
    */
   void policy(const Eigen::Ref<const Matrix>& observations, Matrix& mean, Matrix& logStd) const {
-    checkObs("policy", observations);
+    checkObs("metapref::rl::Sac::policy()", observations);
     typename Net::Workspace ws;
     actorNet_.forwardUnchecked(actor_.data(), observations, ws);
     const auto Y = ws.output();
@@ -247,7 +247,7 @@ class Sac {
    */
   void sample(const Eigen::Ref<const Matrix>& observations, const Eigen::Ref<const Matrix>& noise, Matrix& actions,
               Vector& logPi) const {
-    checkObs("sample", observations);
+    checkObs("metapref::rl::Sac::sample()", observations);
     detail::checkSize("metapref::rl::Sac::sample()", "rows of `noise`", observations.rows(), noise.rows());
     detail::checkSize("metapref::rl::Sac::sample()", "columns of `noise`", actDim_, noise.cols());
     typename Net::Workspace ws;
@@ -260,7 +260,7 @@ class Sac {
    */
   Matrix qValues(const Eigen::Ref<const Matrix>& observations, const Eigen::Ref<const Matrix>& actions,
                  bool target = false) const {
-    checkObs("qValues", observations);
+    checkObs("metapref::rl::Sac::qValues()", observations);
     detail::checkSize("metapref::rl::Sac::qValues()", "columns of `actions`", actDim_, actions.cols());
     detail::checkSize("metapref::rl::Sac::qValues()", "rows of `actions`", observations.rows(), actions.rows());
     Matrix X(observations.rows(), obsDim_ + actDim_);
@@ -298,7 +298,7 @@ class Sac {
    * next-state and current-state samples from rng (next first, column by column).
    */
   SacStats update(const Batch& batch, Rng& rng) {
-    checkBatch("update", batch);
+    checkBatch("metapref::rl::Sac::update()", batch);
     const Eigen::Index n = batch.size();
     reserve(n);
     for (Eigen::Index j = 0; j < actDim_; ++j)
@@ -348,8 +348,8 @@ class Sac {
    * `grad`, also dL_Q / d[Q_1 | Q_2] (2 x criticNet().numParams()).  For checks and logs.
    */
   double criticLoss(const Batch& batch, const Eigen::Ref<const Matrix>& nextNoise, Vector* grad = nullptr) {
-    checkBatch("criticLoss", batch);
-    checkNoise("criticLoss", batch, nextNoise);
+    checkBatch("metapref::rl::Sac::criticLoss()", batch);
+    checkNoise("metapref::rl::Sac::criticLoss()", batch, nextNoise);
     reserve(batch.size());
     noiseNext_ = nextNoise;
     sampleActions(actor_.data(), batch.nextObservations, noiseNext_, wsActorNext_, aNext_, logPiNext_, sdNext_, dlsNext_);
@@ -364,8 +364,8 @@ class Sac {
    * dL_pi / d actor parameters.
    */
   double actorLoss(const Batch& batch, const Eigen::Ref<const Matrix>& noise, Vector* grad = nullptr) {
-    checkBatch("actorLoss", batch);
-    checkNoise("actorLoss", batch, noise);
+    checkBatch("metapref::rl::Sac::actorLoss()", batch);
+    checkNoise("metapref::rl::Sac::actorLoss()", batch, noise);
     reserve(batch.size());
     noiseCur_ = noise;
     sampleActions(actor_.data(), batch.observations, noiseCur_, wsActorCur_, aCur_, logPiCur_, sdCur_, dlsCur_);
@@ -637,8 +637,8 @@ class Sac {
   }
 
   template <class D>
-  void loadObservation(const char* method, const Eigen::MatrixBase<D>& observation, const Eigen::Ref<Eigen::VectorXd>& action) {
-    const std::string where = std::string("metapref::rl::Sac::") + method + "()";
+  void loadObservation(std::string_view where, const Eigen::MatrixBase<D>& observation,
+                       const Eigen::Ref<Eigen::VectorXd>& action) {
     detail::checkSize(where, "size of `observation`", obsDim_, observation.size());
     detail::checkSize(where, "size of `action`", actDim_, action.size());
     detail::checkFinite(where, "observation", observation);
@@ -649,18 +649,15 @@ class Sac {
     for (Eigen::Index j = 0; j < obsDim_; ++j) actObs_(0, j) = static_cast<S>(observation(j));
   }
 
-  void checkObs(const char* method, const Eigen::Ref<const Matrix>& X) const {
-    const std::string where = std::string("metapref::rl::Sac::") + method + "()";
+  void checkObs(std::string_view where, const Eigen::Ref<const Matrix>& X) const {
     detail::checkPositive(where, "rows of `observations`", X.rows());
     detail::checkSize(where, "columns of `observations`", obsDim_, X.cols());
   }
-  void checkNoise(const char* method, const Batch& batch, const Eigen::Ref<const Matrix>& noise) const {
-    const std::string where = std::string("metapref::rl::Sac::") + method + "()";
+  void checkNoise(std::string_view where, const Batch& batch, const Eigen::Ref<const Matrix>& noise) const {
     detail::checkSize(where, "rows of `noise`", batch.size(), noise.rows());
     detail::checkSize(where, "columns of `noise`", actDim_, noise.cols());
   }
-  void checkBatch(const char* method, const Batch& batch) const {
-    const std::string where = std::string("metapref::rl::Sac::") + method + "()";
+  void checkBatch(std::string_view where, const Batch& batch) const {
     const Eigen::Index n = batch.size();
     detail::checkPositive(where, "rows of the batch", n);
     detail::checkSize(where, "observation width of the batch", obsDim_, batch.observations.cols());
