@@ -42,6 +42,7 @@
 #include "metapref/core/check.hpp"
 #include "metapref/nn/activation.hpp"
 #include "metapref/nn/detail/buffer.hpp"
+#include "metapref/nn/detail/gemm.hpp"
 
 namespace metapref::nn {
 
@@ -221,9 +222,9 @@ class Mlp {
     for (Eigen::Index l = 0; l < L; ++l) {
       auto Z = ws.a_[idx(l)].view();
       if (l == 0)
-        Z.noalias() = X * weight(theta, 0);
+        detail::gemm<false, false>(X, weight(theta, 0), Z, false);
       else
-        Z.noalias() = ws.a_[idx(l - 1)].view() * weight(theta, l);
+        detail::gemm<false, false>(ws.a_[idx(l - 1)].view(), weight(theta, l), Z, false);
       if (l + 1 < L)
         addBiasAndActivate(hidden_, Z.data(), bias(theta, l).data(), N, Z.cols());
       else
@@ -246,7 +247,7 @@ class Mlp {
       if (last)
         dZ = G;
       else
-        dZ.noalias() = ws.dz_[idx(l + 1)].view() * weight(theta, l + 1).transpose();
+        detail::gemm<false, true>(ws.dz_[idx(l + 1)].view(), weight(theta, l + 1), dZ, false);
       if (curvatureAt(l)) {
         ws.da_[idx(l)].reserve(N, sizes_[idx(l + 1)]);
         ws.da_[idx(l)].view() = dZ;
@@ -258,21 +259,14 @@ class Mlp {
         multiplyDerivativeAndSum(output_, A.data(), dZ.data(), gb.data(), N, dZ.cols(), accumulate);
       else
         multiplyDerivativeAndSum(hidden_, A.data(), dZ.data(), gb.data(), N, dZ.cols(), accumulate);
-      if (accumulate) {
-        if (l == 0)
-          gW.noalias() += X.transpose() * dZ;
-        else
-          gW.noalias() += ws.a_[idx(l - 1)].view().transpose() * dZ;
-      } else {
-        if (l == 0)
-          gW.noalias() = X.transpose() * dZ;
-        else
-          gW.noalias() = ws.a_[idx(l - 1)].view().transpose() * dZ;
-      }
+      if (l == 0)
+        detail::gemm<true, false>(X, dZ, gW, accumulate);
+      else
+        detail::gemm<true, false>(ws.a_[idx(l - 1)].view(), dZ, gW, accumulate);
     }
     if (dInputs) {
       ws.dx_.reserve(N, inputDim());
-      ws.dx_.view().noalias() = ws.dz_[0].view() * weight(theta, 0).transpose();
+      detail::gemm<false, true>(ws.dz_[0].view(), weight(theta, 0), ws.dx_.view(), false);
     }
     ws.backwardReady_ = true;
   }
@@ -305,21 +299,25 @@ class Mlp {
       ws.ra_[idx(l)].reserve(N, out);
       auto RZ = ws.ra_[idx(l)].view();
       if (l == 0) {
-        RZ.noalias() = X * weight(v, 0);
+        detail::gemm<false, false>(X, weight(v, 0), RZ, false);
       } else {
-        RZ.noalias() = ws.ra_[idx(l - 1)].view() * weight(theta, l);
-        RZ.noalias() += ws.a_[idx(l - 1)].view() * weight(v, l);
-      }
-      RZ.rowwise() += bias(v, l).transpose();
-      if (curvatureAt(l)) {
-        ws.rz_[idx(l)].reserve(N, out);
-        ws.rz_[idx(l)].view() = RZ;
+        detail::gemm<false, false>(ws.ra_[idx(l - 1)].view(), weight(theta, l), RZ, false);
+        detail::gemm<false, false>(ws.a_[idx(l - 1)].view(), weight(v, l), RZ, true);
       }
       const auto A = ws.a_[idx(l)].view();
-      if (l + 1 < L)
-        hidden_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
-      else
-        output_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
+      if (curvatureAt(l)) {
+        RZ.rowwise() += bias(v, l).transpose();
+        ws.rz_[idx(l)].reserve(N, out);
+        ws.rz_[idx(l)].view() = RZ;
+        if (l + 1 < L)
+          hidden_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
+        else
+          output_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
+      } else if (l + 1 < L) {
+        addBiasAndMultiplyDerivative(hidden_, A.data(), RZ.data(), bias(v, l).data(), N, out);
+      } else {
+        addBiasAndMultiplyDerivative(output_, A.data(), RZ.data(), bias(v, l).data(), N, out);
+      }
     }
   }
 
@@ -359,23 +357,22 @@ class Mlp {
       const auto dZ = ws.dz_[idx(l)].view();
       Eigen::Map<Matrix> hW(hv + tensors_[idx(2 * l)].offset, sizes_[idx(l)], sizes_[idx(l + 1)]);
       Eigen::Map<Vector> hb(hv + tensors_[idx(2 * l + 1)].offset, sizes_[idx(l + 1)]);
-      if (!accumulate) {
-        hW.setZero();
-        hb.setZero();
-      }
       if (l == 0) {
-        hW.noalias() += X.transpose() * RdZ;
+        detail::gemm<true, false>(X, RdZ, hW, accumulate);
       } else {
-        hW.noalias() += ws.ra_[idx(l - 1)].view().transpose() * dZ;
-        hW.noalias() += ws.a_[idx(l - 1)].view().transpose() * RdZ;
+        detail::gemm<true, false>(ws.ra_[idx(l - 1)].view(), dZ, hW, accumulate);
+        detail::gemm<true, false>(ws.a_[idx(l - 1)].view(), RdZ, hW, true);
       }
-      hb.noalias() += RdZ.colwise().sum().transpose();
+      if (accumulate)
+        hb.noalias() += RdZ.colwise().sum().transpose();
+      else
+        hb.noalias() = RdZ.colwise().sum().transpose();
       if (l > 0) {
         const int nxt = 1 - cur;
         ws.rdA_[nxt].reserve(N, sizes_[idx(l)]);
         auto RdA = ws.rdA_[nxt].view();
-        RdA.noalias() = RdZ * weight(theta, l).transpose();
-        RdA.noalias() += dZ * weight(v, l).transpose();
+        detail::gemm<false, true>(RdZ, weight(theta, l), RdA, false);
+        detail::gemm<false, true>(dZ, weight(v, l), RdA, true);
         cur = nxt;
       }
     }
@@ -390,6 +387,17 @@ class Mlp {
       const Scalar bj = b[j];
       for (Eigen::Index i = 0; i < rows; ++i) col[i] += bj;
       act.apply(col, rows);
+    }
+  }
+  // r_ij <- f'(z_ij) (r_ij + b_j), one column at a time.
+  template <class Act>
+  static void addBiasAndMultiplyDerivative(const Act& act, const Scalar* a, Scalar* r, const Scalar* b,
+                                           Eigen::Index rows, Eigen::Index cols) {
+    for (Eigen::Index j = 0; j < cols; ++j) {
+      Scalar* col = r + j * rows;
+      const Scalar bj = b[j];
+      for (Eigen::Index i = 0; i < rows; ++i) col[i] += bj;
+      act.multiplyDerivative(a + j * rows, col, rows);
     }
   }
   // g_ij <- f'(z_ij) g_ij and s_j (+)= sum_i g_ij, one column at a time.
