@@ -1,0 +1,550 @@
+/**
+ * @file examples/fewshot_pbrl.cpp
+ * @brief Runs one method of preference-based RL on one task (Algorithm 1 of the paper and its
+ *        baselines) into a run folder.  MIT License.
+ *
+ *   fewshot_pbrl --env NAME --method fewshot|pebble|init|sac [--pretrained FILE] --out DIR
+ *                [--goal A,B[,C]] [--queries N] [--per-session M] [--session-every K]
+ *                [--steps N] [--teacher NAME] [--sampler NAME] [--seed N] [--threads N] ...
+ *
+ * Methods (updater choices of PreferenceRL): `fewshot` resets to the meta-learned reward model
+ * of --pretrained and adapts with its learned inner rates at every session (the paper's method);
+ * `pebble` trains a randomly initialised reward model with continual Adam; `init` does the same
+ * from the meta-learned start; `sac` trains on the true reward and asks no queries.
+ *
+ * Defaults are the paper's human-budget point-mass setting: 6 queries per session every 20000
+ * steps, a budget of 36, 250000 steps, the first session at the end of the 10000-step random
+ * warm-up, disagreement sampling (the first session uniform), the authors' oracle (scripted,
+ * 0.99-discounted returns), SAC 2 x 256 with batch 512, the learned reward scaled by 2 and
+ * shifted by -2 on every sampled batch, an evaluation of 10 deterministic episodes every 8000
+ * steps, and the paper's reward model (3 x 256, E = 3: --reward-hidden must match the model
+ * stored in --pretrained).  `--help` lists every flag with its default.
+ *
+ * The run folder (--out) holds run.json (the run's arguments, written at the start),
+ * metrics.csv (one row per evaluation, appended), labels.log, checkpoint.bin and, at the end,
+ * summary.json (written atomically).  Rerunning the same command on the folder resumes from
+ * its checkpoint and ends as an uninterrupted run would; a folder holding a run with other
+ * arguments is refused.  The thread count is not part of a run's arguments (results do not
+ * depend on it).
+ *
+ * Progress goes to stderr: on a terminal one carriage-return line (steps, queries, last
+ * evaluation), otherwise one log line per evaluation and per feedback session.  Bad arguments
+ * (an unknown flag, env, method, teacher or sampler, a zero budget, a goal outside the task's
+ * range, a missing, damaged or mismatched checkpoint, a folder holding another run) stop the
+ * program before any work with one line naming the argument and exit code 2; run-time failures
+ * exit with code 1.
+ */
+#include <unistd.h>
+
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <exception>
+#include <filesystem>
+#include <iostream>
+#include <numbers>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <metapref/env.hpp>
+#include <metapref/meta.hpp>
+#include <metapref/query.hpp>
+#include <metapref/teacher.hpp>
+#include <metapref/trainer.hpp>
+
+namespace {
+
+using Model = metapref::RewardModel<>;
+using FewShot = metapref::FewShotAdapter<Model>;
+using Continual = metapref::ContinualAdam<Model>;
+
+struct Args {
+  std::string env = "point_mass";
+  std::string method = "fewshot";
+  std::filesystem::path pretrained;
+  std::filesystem::path out;
+  std::int64_t queries = 36;
+  std::int64_t perSession = 6;
+  std::int64_t sessionEvery = 20000;
+  std::int64_t steps = 250000;
+  std::int64_t warmup = 10000;
+  std::int64_t firstSession = -1;
+  std::vector<double> goal;
+  std::string teacher = "oracle";
+  std::string sampler = "disagreement";
+  std::int64_t uniformQueries = 0;
+  std::uint64_t seed = 0;
+  int threads = 1;
+  std::int64_t evalEvery = 8000;
+  int evalEpisodes = 10;
+  std::int64_t checkpointEvery = 10000;
+  int segmentLength = 10;
+  int episodeSteps = 0;
+  std::vector<Eigen::Index> sacHidden{256, 256};
+  Eigen::Index batchSize = 512;
+  std::vector<Eigen::Index> rewardHidden{256, 256, 256};
+  int ensemble = 3;
+  double rewardScale = 2.0;
+  double rewardShift = -2.0;
+  std::string rewardMode = "on-batch";
+  std::int64_t stopAtStep = -1;  // hidden: return at this step as if killed (tests)
+};
+
+//! A bad argument: printed as one line, exit code 2.
+struct BadArgument : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+std::string oneLine(std::string s) {
+  for (char& c : s)
+    if (c == '\n' || c == '\r') c = ' ';
+  return s;
+}
+
+std::string fixed(double v, int digits) {
+  std::ostringstream os;
+  os.setf(std::ios::fixed);
+  os.precision(digits);
+  os << v;
+  return os.str();
+}
+
+//! Integer flags at least `lo`: "expected >= lo, got V" (CLI11's ranges print the type's limits).
+CLI::Validator atLeast(std::int64_t lo) {
+  return CLI::Validator(
+      [lo](std::string& s) -> std::string {
+        std::int64_t v = 0;
+        const auto r = std::from_chars(s.data(), s.data() + s.size(), v);
+        if (r.ec != std::errc() || r.ptr != s.data() + s.size()) return "expected an integer, got " + s;
+        if (v < lo) return "expected >= " + std::to_string(lo) + ", got " + s;
+        return {};
+      },
+      ">=" + std::to_string(lo));
+}
+
+// ---- teachers and samplers chosen at run time (one trainer instantiation per updater) ----
+
+//! The authors' oracle (scripted, discounted 0.99) or one of B-Pref's noisy presets.
+class ProgramTeacher {
+ public:
+  explicit ProgramTeacher(const std::string& name) {
+    if (name == "oracle")
+      t_ = metapref::ScriptedTeacher({.discount = 0.99});
+    else
+      t_ = metapref::NoisyTeacher(metapref::NoisyTeacherOptions::preset(name));
+  }
+  metapref::FeedbackSession labelSession(std::span<const metapref::Comparison> q, metapref::Rng& rng) {
+    return std::visit([&](auto& t) { return t.labelSession(q, rng); }, t_);
+  }
+  //! B-Pref's adaptive margin (only the noisy teachers use it).
+  void setMargin(double m) {
+    if (auto* n = std::get_if<metapref::NoisyTeacher>(&t_)) n->setMargin(m);
+  }
+
+ private:
+  std::variant<metapref::ScriptedTeacher, metapref::NoisyTeacher> t_;
+};
+static_assert(metapref::MarginAwareTeacher<ProgramTeacher>);
+
+//! One of the four query samplers.
+class ProgramSampler {
+ public:
+  ProgramSampler() = default;
+  explicit ProgramSampler(const std::string& name) {
+    using namespace metapref::query;
+    if (name == "uniform") s_ = UniformSampler{};
+    else if (name == "disagreement") s_ = DisagreementSampler(PoolOptions{});
+    else if (name == "entropy") s_ = EntropySampler(PoolOptions{});
+    else s_ = KCenterGreedySampler(PoolOptions{});
+  }
+  std::string name() const {
+    return std::visit([](const auto& s) { return s.name(); }, s_);
+  }
+  Eigen::Index candidateMultiplier() const {
+    return std::visit([](const auto& s) { return s.candidateMultiplier(); }, s_);
+  }
+  template <class M>
+  std::vector<std::size_t> choose(std::span<const metapref::Comparison> c, Eigen::Index count,
+                                  const metapref::query::QueryContext<M>& ctx) const {
+    return std::visit([&](const auto& s) { return s.choose(c, count, ctx); }, s_);
+  }
+
+ private:
+  std::variant<metapref::query::UniformSampler, metapref::query::DisagreementSampler,
+               metapref::query::EntropySampler, metapref::query::KCenterGreedySampler>
+      s_;
+};
+static_assert(metapref::query::QuerySampler<ProgramSampler, Model>);
+
+// ---- argument checks ----
+
+metapref::AnyEnvironment makeEnv(const Args& a) {
+  using namespace metapref;
+  if (a.episodeSteps <= 0) return makeEnvironment(a.env);
+  if (a.env == "point_mass") return AnyEnvironment(PointMass(PointMassOptions{.maxEpisodeSteps = a.episodeSteps}));
+  if (a.env == "point_mass_barrier") {
+    PointMassBarrierOptions o;
+    o.maxEpisodeSteps = a.episodeSteps;
+    return AnyEnvironment(PointMassBarrier(o));
+  }
+  if (a.env == "reacher") {
+    ReacherOptions o;
+    o.maxEpisodeSteps = a.episodeSteps;
+    return AnyEnvironment(Reacher(o));
+  }
+  throw BadArgument("--episode-steps: not supported for env `" + a.env + "`");
+}
+
+//! The goal's documented range, checked before the environment's own check.
+void checkGoal(const Args& a, const metapref::Task& goal, metapref::AnyEnvironment& env) {
+  const std::string got = goal.toString();
+  if (goal.size() != 2)
+    throw BadArgument("--goal: expected 2 numbers for " + a.env + ", got " + std::to_string(goal.size()) + " (" + got +
+                      ")");
+  if (a.env == "reacher" && !(goal[0] >= 0.0 && goal[0] <= 2 * std::numbers::pi))
+    throw BadArgument("--goal: reacher angle theta, expected a value in [0, 2 pi], got " + got);
+  try {
+    env.setTask(goal);
+  } catch (const metapref::Error& e) {
+    throw BadArgument(std::string("--goal: ") + dynamic_cast<const std::exception&>(e).what() + " (goal " + got + ")");
+  }
+}
+
+//! The run's identity: everything that changes its results (not --out, --threads, --stop-at-step).
+nlohmann::json runArguments(const Args& a, const metapref::Task& goal, std::optional<std::uint32_t> crc) {
+  nlohmann::json j;
+  j["env"] = a.env;
+  j["method"] = a.method;
+  j["pretrained_crc32"] = crc ? nlohmann::json(*crc) : nlohmann::json(nullptr);
+  j["goal"] = goal.params;
+  j["queries"] = a.queries;
+  j["per_session"] = a.perSession;
+  j["session_every"] = a.sessionEvery;
+  j["steps"] = a.steps;
+  j["warmup"] = a.warmup;
+  j["first_session"] = a.firstSession;
+  j["teacher"] = a.teacher;
+  j["sampler"] = a.sampler;
+  j["uniform_queries"] = a.uniformQueries;
+  j["seed"] = a.seed;
+  j["eval_every"] = a.evalEvery;
+  j["eval_episodes"] = a.evalEpisodes;
+  j["checkpoint_every"] = a.checkpointEvery;
+  j["segment_length"] = a.segmentLength;
+  j["episode_steps"] = a.episodeSteps;
+  j["sac_hidden"] = a.sacHidden;
+  j["batch_size"] = a.batchSize;
+  j["reward_hidden"] = a.rewardHidden;
+  j["ensemble"] = a.ensemble;
+  j["reward_scale"] = a.rewardScale;
+  j["reward_shift"] = a.rewardShift;
+  j["reward_mode"] = a.rewardMode;
+  return j;
+}
+
+//! Refuses a folder that holds another run; returns whether run.json is already there.
+bool checkRunFolder(const std::filesystem::path& dir, const nlohmann::json& args) {
+  namespace fs = std::filesystem;
+  const fs::path runJson = dir / "run.json";
+  const std::string where = "--out: folder `" + dir.string() + "`";
+  if (!fs::exists(dir)) return false;
+  if (!fs::is_directory(dir)) throw BadArgument(where + " is not a folder");
+  if (!fs::exists(runJson)) {
+    for (const char* f : {"checkpoint.bin", "metrics.csv", "labels.log", "summary.json"})
+      if (fs::exists(dir / f))
+        throw BadArgument(where + " holds `" + f + "` of a run without run.json; use another --out or delete it");
+    return false;
+  }
+  nlohmann::json stored;
+  try {
+    stored = nlohmann::json::parse(metapref::readFile(runJson)).at("arguments");
+  } catch (const std::exception& e) {
+    throw BadArgument(where + ": unreadable run.json (" + oneLine(e.what()) + "); use another --out or delete it");
+  }
+  if (stored == args) return true;
+  std::string diff;
+  for (auto it = args.begin(); it != args.end(); ++it) {
+    const nlohmann::json there = stored.contains(it.key()) ? stored[it.key()] : nlohmann::json("(absent)");
+    if (there != it.value()) {
+      diff = it.key() + ": " + there.dump() + " there, " + it.value().dump() + " here";
+      break;
+    }
+  }
+  if (diff.empty()) diff = "other keys";
+  throw BadArgument(where + " holds a run with other arguments (" + diff + "); use another --out or delete it");
+}
+
+// ---- the run ----
+
+struct Reporter {
+  std::string method;
+  std::int64_t budget = 0;
+  bool tty = false;
+  void operator()(const metapref::RunProgress& p) const {
+    const metapref::MetricsRow& m = p.last;
+    if (tty) {
+      std::cerr << "\r\033[K" << method << ": step " << p.envSteps << "/" << p.totalSteps << "  queries "
+                << m.queriesAsked << "/" << budget << "  eval return " << fixed(m.eval.meanReturn, 1) << "  success "
+                << fixed(m.eval.successRate, 2) << "  " << fixed(m.wallSeconds, 0) << " s" << std::flush;
+      return;
+    }
+    if (p.event == "eval")
+      std::cerr << method << ": step " << p.envSteps << "/" << p.totalSteps << " eval return "
+                << fixed(m.eval.meanReturn, 2) << " success " << fixed(m.eval.successRate, 2) << " distance "
+                << fixed(m.eval.finalGoalDistance, 4) << " queries " << m.queriesAsked << "/" << budget << " ("
+                << fixed(m.wallSeconds, 1) << " s)\n";
+    else
+      std::cerr << method << ": session " << p.sessions << " at step " << p.envSteps << ": queries " << m.queriesAsked
+                << "/" << budget << ", labelled " << m.queriesLabelled << ", reward accuracy "
+                << fixed(m.rewardAccuracy, 3) << " after " << m.rewardEpochs << " epochs\n";
+  }
+};
+
+template <class Updater>
+metapref::RunSummary runTrainer(const Args& a, metapref::AnyEnvironment env, std::optional<Updater> updater) {
+  using namespace metapref;
+  rl::Sac<float>::Options sac;
+  sac.hidden = a.sacHidden;
+  sac.batchSize = a.batchSize;
+  sac.threads = a.threads;
+  PreferenceRLOptions o;
+  o.totalSteps = a.steps;
+  o.warmupSteps = a.warmup;
+  o.firstSessionAt = a.firstSession;
+  o.sessionEvery = a.sessionEvery;
+  o.perSession = a.perSession;
+  o.budget = a.method == "sac" ? 0 : a.queries;
+  o.segmentLength = a.segmentLength;
+  o.evalEvery = a.evalEvery;
+  o.evalEpisodes = a.evalEpisodes;
+  o.checkpointEvery = a.checkpointEvery;
+  o.rewardScale = a.rewardScale;
+  o.rewardShift = a.rewardShift;
+  o.rewardMode = a.rewardMode == "relabel" ? rl::RewardMode::Relabel : rl::RewardMode::OnBatch;
+  o.bufferCapacity = std::max<std::int64_t>(a.steps, 1);
+  o.seed = a.seed;
+  query::QuerySchedule<ProgramSampler> schedule(ProgramSampler(a.sampler), {.uniformQueries = a.uniformQueries});
+  PreferenceRL<AnyEnvironment, Updater, ProgramSampler, ProgramTeacher> trainer(
+      std::move(env), sac, std::move(updater), std::move(schedule), ProgramTeacher(a.teacher), o, a.out);
+  trainer.onProgress(Reporter{a.method, o.budget, isatty(fileno(stderr)) != 0});
+  trainer.stopAtStep(a.stopAtStep);
+  RunSummary s = trainer.run();
+  if (isatty(fileno(stderr))) std::cerr << "\n";
+  return s;
+}
+
+int run(Args a) {
+  using namespace metapref;
+  namespace fs = std::filesystem;
+  // 1. Every argument, before any work.
+  if (a.teacher == "web" || a.teacher == "terminal")
+    throw BadArgument("--teacher: `" + a.teacher +
+                      "` (a person) is not available yet (the human-feedback teachers come in a later issue); use "
+                      "oracle, mistake, noisy, skip, myopic or equal");
+  const TaskFamily family = makeTaskFamily(a.env);
+  AnyEnvironment env = makeEnv(a);
+  const Task goal = a.goal.empty() ? family.evaluation : Task(a.goal);
+  checkGoal(a, goal, env);
+  const bool usesModel = a.method != "sac";
+  const bool needsCheckpoint = a.method == "fewshot" || a.method == "init";
+  if (a.firstSession >= a.steps)
+    throw BadArgument("--first-session: expected < --steps = " + std::to_string(a.steps) + ", got " +
+                      std::to_string(a.firstSession));
+
+  std::vector<Eigen::Index> sizes{env.observationDim() + env.actionDim()};
+  sizes.insert(sizes.end(), a.rewardHidden.begin(), a.rewardHidden.end());
+  sizes.push_back(1);
+  Model model(Model::Network(sizes), a.ensemble);
+
+  std::optional<std::uint32_t> crc;
+  std::optional<FewShot> fewshot;
+  std::optional<Continual> continual;
+  if (needsCheckpoint) {
+    if (a.pretrained.empty())
+      throw BadArgument("--pretrained: required by --method " + a.method + " (a checkpoint written by pretrain)");
+    if (!fs::is_regular_file(a.pretrained))
+      throw BadArgument("--pretrained: no such file `" + a.pretrained.string() + "`");
+    const fs::path side = a.pretrained.string() + ".json";
+    if (fs::exists(side)) {
+      std::string family;
+      try {
+        family = nlohmann::json::parse(readFile(side)).at("env").get<std::string>();
+      } catch (const std::exception& e) {
+        throw BadArgument("--pretrained: unreadable sidecar `" + side.string() + "` (" + oneLine(e.what()) + ")");
+      }
+      if (family != a.env)
+        throw BadArgument("--pretrained: `" + a.pretrained.string() + "` was meta-trained on " + family + " (" +
+                          side.string() + "), not on " + a.env);
+    }
+    try {
+      const std::string bytes = readFile(a.pretrained);
+      crc = detail::crc32(bytes.data(), bytes.size());
+      const MetaCheckpoint<float> c = loadMetaCheckpoint<float>(a.pretrained);
+      const auto width = env.observationDim() + env.actionDim();
+      if (!c.architecture.sizes.empty() && c.architecture.sizes.front() != width)
+        throw BadArgument("--pretrained: `" + a.pretrained.string() + "` holds a reward model for inputs of width " +
+                          std::to_string(c.architecture.sizes.front()) + ", env " + a.env + " needs " +
+                          std::to_string(width) + " (observation + action)");
+      checkArchitecture("--pretrained `" + a.pretrained.string() + "`", ModelArchitecture::of(model), c.architecture);
+      if (a.method == "fewshot") {
+        fewshot.emplace(FewShot::fromCheckpoint(model, a.pretrained, PerTensorLr{}, {.threads = a.threads}));
+      } else {
+        continual.emplace(model, c.theta, Continual::Options{.threads = a.threads});
+      }
+    } catch (const FormatError& e) {
+      throw BadArgument(std::string("--pretrained: ") + e.what() +
+                        " (pass the --reward-hidden and --ensemble the checkpoint was trained with)");
+    } catch (const IoError& e) {
+      throw BadArgument(std::string("--pretrained: ") + e.what());
+    }
+  } else if (usesModel) {
+    Rng init(a.seed ^ 0xC0FFEEull);  // PEBBLE's random start, from its own stream
+    continual.emplace(Continual::fromRandom(model, init, {.threads = a.threads}));
+  }
+  const nlohmann::json args = runArguments(a, goal, crc);
+  const bool resuming = checkRunFolder(a.out, args);
+
+  // 2. The run.
+  fs::create_directories(a.out);
+  if (!resuming) {
+    nlohmann::json rj;
+    rj["program"] = "fewshot_pbrl";
+    rj["arguments"] = args;
+    rj["pretrained"] = a.pretrained.string();
+    writeFileAtomically(a.out / "run.json", rj.dump(2) + "\n");
+  }
+  std::cerr << "fewshot_pbrl: " << (resuming ? "resuming " : "") << a.method << " on " << a.env << " goal "
+            << goal.toString() << ", seed " << a.seed << ", " << a.steps << " steps"
+            << (a.method == "sac" ? std::string(" on the true reward")
+                                  : ", " + std::to_string(a.queries) + " queries (" + std::to_string(a.perSession) +
+                                        " every " + std::to_string(a.sessionEvery) + " steps) from the " + a.teacher +
+                                        " teacher, " + a.sampler + " sampler")
+            << " -> " << a.out.string() << "\n";
+  env.setTask(goal);
+  const RunSummary s = a.method == "fewshot" ? runTrainer<FewShot>(a, env, std::move(fewshot))
+                                             : runTrainer<Continual>(a, env, std::move(continual));
+  if (s.stoppedEarly) {
+    std::cerr << "fewshot_pbrl: stopped at step " << s.envSteps << " (--stop-at-step); rerun to resume\n";
+    return 0;
+  }
+  nlohmann::json j;
+  j["env"] = a.env;
+  j["method"] = a.method;
+  j["seed"] = a.seed;
+  j["goal"] = goal.params;
+  j["queries_asked"] = s.queriesAsked;
+  j["queries_labelled"] = s.queriesLabelled;
+  j["queries_skipped"] = s.queriesSkipped;
+  j["sessions"] = s.sessions;
+  j["env_steps"] = s.envSteps;
+  j["final_eval_return"] = s.finalEval.meanReturn;
+  j["final_success_rate"] = s.finalEval.successRate;
+  j["final_goal_distance"] = s.finalEval.finalGoalDistance;
+  j["teacher"] = a.teacher;
+  j["sampler"] = a.sampler;
+  j["wall_seconds"] = s.wallSeconds;
+  writeFileAtomically(a.out / "summary.json", j.dump(2) + "\n");
+  std::cout << "fewshot_pbrl: " << a.method << " on " << a.env << " goal " << goal.toString() << ": return "
+            << fixed(s.finalEval.meanReturn, 2) << ", success " << fixed(s.finalEval.successRate, 2)
+            << ", goal distance " << fixed(s.finalEval.finalGoalDistance, 4) << ", queries " << s.queriesAsked
+            << " (labelled " << s.queriesLabelled << "), " << s.envSteps << " steps, " << fixed(s.wallSeconds, 1)
+            << " s -> " << (a.out / "summary.json").string() << "\n";
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"Preference-based RL on one task: few-shot adaptation of a meta-learned reward model (fewshot),\n"
+               "PEBBLE from scratch (pebble), PEBBLE from the meta-learned start (init), or SAC on the true\n"
+               "reward (sac).  Defaults: the paper's human-budget point-mass setting."};
+  app.get_formatter()->column_width(34);
+  Args a;
+  const std::vector<std::string> envs = metapref::EnvironmentRegistry::builtin().names();
+  std::vector<std::string> teachers = metapref::NoisyTeacherOptions::presetNames();
+  teachers.push_back("web");
+  teachers.push_back("terminal");
+  app.add_option("--env", a.env, "task family: point_mass, point_mass_barrier or reacher")
+      ->capture_default_str()->check(CLI::IsMember(envs));
+  app.add_option("--method", a.method, "fewshot, pebble, init or sac")
+      ->capture_default_str()->check(CLI::IsMember({"fewshot", "pebble", "init", "sac"}));
+  app.add_option("--pretrained", a.pretrained, "meta-learned checkpoint from pretrain (required by fewshot and init)");
+  app.add_option("--out", a.out, "run folder (created; rerun to resume)")->required();
+  app.add_option("--goal", a.goal,
+                 "task parameters A,B (default: the family's evaluation task, -0.75,0.8 for point_mass; "
+                 "point mass goals in [-1,1]^2, barrier gx in [-1,1] and gy in (0,1], reacher theta in [0,2pi] "
+                 "and rho with 0.2 rho in [0.05,0.2])")
+      ->delimiter(',')->expected(1, 3)->allow_extra_args(false);
+  app.add_option("--queries", a.queries, "total feedback budget (skipped queries count)")
+      ->capture_default_str()->check(atLeast(1));
+  app.add_option("--per-session", a.perSession, "queries per session M")->capture_default_str()->check(atLeast(1));
+  app.add_option("--session-every", a.sessionEvery, "steps between sessions K")
+      ->capture_default_str()->check(atLeast(1));
+  app.add_option("--steps", a.steps, "environment steps")->capture_default_str()->check(atLeast(1));
+  app.add_option("--warmup", a.warmup, "random-action steps before the agent acts and learns")
+      ->capture_default_str()->check(atLeast(0));
+  app.add_option("--first-session", a.firstSession, "step of the first session (-1: the end of the warm-up)")
+      ->capture_default_str()->check(atLeast(-1));
+  app.add_option("--teacher", a.teacher,
+                 "oracle (scripted, 0.99-discounted) or a B-Pref preset: mistake, noisy, skip, myopic, equal")
+      ->capture_default_str()->check(CLI::IsMember(teachers));
+  app.add_option("--sampler", a.sampler, "query sampler after the uniform first session: disagreement, uniform, "
+                                         "entropy or kcenter")
+      ->capture_default_str()->check(CLI::IsMember({"disagreement", "uniform", "entropy", "kcenter"}));
+  app.add_option("--uniform-queries", a.uniformQueries, "sessions stay uniform while fewer queries were asked")
+      ->capture_default_str()->check(atLeast(0));
+  app.add_option("--seed", a.seed, "random seed")->capture_default_str();
+  app.add_option("--threads", a.threads, "worker threads (results do not depend on it)")
+      ->capture_default_str()->check(CLI::Range(1, 256));
+  app.add_option("--eval-every", a.evalEvery, "steps between evaluations")->capture_default_str()->check(atLeast(1));
+  app.add_option("--eval-episodes", a.evalEpisodes, "deterministic episodes per evaluation")
+      ->capture_default_str()->check(CLI::Range(1, 100000));
+  app.add_option("--checkpoint-every", a.checkpointEvery, "steps between checkpoints (0: after sessions only)")
+      ->capture_default_str()->check(atLeast(0));
+  app.add_option("--segment-length", a.segmentLength, "steps per query segment")
+      ->capture_default_str()->check(CLI::Range(1, 100000));
+  app.add_option("--episode-steps", a.episodeSteps, "episode time limit (0: the env's own, 1000 for point_mass)")
+      ->capture_default_str()->check(CLI::Range(0, 1 << 30));
+  app.add_option("--sac-hidden", a.sacHidden, "SAC actor and critic hidden widths")
+      ->delimiter(',')->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
+  app.add_option("--batch-size", a.batchSize, "SAC batch size")
+      ->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 24));
+  app.add_option("--reward-hidden", a.rewardHidden, "reward network hidden widths (must match --pretrained)")
+      ->delimiter(',')->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
+  app.add_option("--ensemble", a.ensemble, "reward ensemble members E (must match --pretrained)")
+      ->capture_default_str()->check(CLI::Range(1, 64));
+  app.add_option("--reward-scale", a.rewardScale, "learned reward = scale * mean_e r_e + shift")
+      ->capture_default_str()->check(CLI::Range(-1e6, 1e6));
+  app.add_option("--reward-shift", a.rewardShift, "(see --reward-scale)")->capture_default_str()->check(CLI::Range(-1e6, 1e6));
+  app.add_option("--reward-mode", a.rewardMode, "on-batch (the authors') or relabel (B-Pref's)")
+      ->capture_default_str()->check(CLI::IsMember({"on-batch", "relabel"}));
+  app.add_option("--stop-at-step", a.stopAtStep, "")->group("");  // hidden: stop as if killed (tests)
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "fewshot_pbrl: " << oneLine(e.what()) << " (see --help)\n";
+    return 2;
+  }
+  try {
+    return run(a);
+  } catch (const BadArgument& e) {
+    std::cerr << "fewshot_pbrl: " << oneLine(e.what()) << "\n";
+    return 2;
+  } catch (const metapref::InvalidArgument& e) {
+    std::cerr << "fewshot_pbrl: " << oneLine(e.what()) << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "fewshot_pbrl: " << oneLine(e.what()) << "\n";
+    return 1;
+  }
+}
