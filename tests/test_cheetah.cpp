@@ -8,6 +8,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include <metapref/data/sac_data.hpp>
 #include <metapref/envs/cheetah.hpp>
 
 using namespace metapref;
@@ -319,4 +320,52 @@ TEST_CASE("Cheetah: task family 0.25..2.75 with 1.5 held out, bounds, scene, opt
   CheetahOptions bad;
   bad.substeps = 0;
   CHECK_THROWS_AS(Cheetah(bad), InvalidArgument);
+}
+
+TEST_CASE("collectSacDataset: SAC replay data per task at a tiny budget, deterministic for any thread count",
+          "[data][sac][cheetah]") {
+  SacDataOptions o;
+  o.stepsPerTask = 300;
+  o.warmupSteps = 100;
+  o.sac.hidden = {16, 16};
+  o.sac.batchSize = 32;
+  CheetahOptions co;
+  co.maxEpisodeSteps = 120;  // several episodes within the budget
+  const Cheetah env(co);
+  const std::vector<Task> tasks{{0.5}, {2.5}};
+  Rng rng(12);
+  std::vector<SacTaskReport> reports;
+  const TransitionDataset ds = collectSacDataset(env, tasks, o, rng, &reports);
+  CHECK(ds.envName() == "cheetah_velocity");
+  REQUIRE(ds.taskCount() == 2);
+  CHECK(ds.tasks() == tasks);
+  CHECK(ds.transitionCount() == 600);
+  REQUIRE(reports.size() == 2);
+  for (std::size_t k = 0; k < 2; ++k) {
+    const TaskData& d = ds.taskData(k);
+    d.validate("test");
+    CHECK(reports[k].updates == 200);
+    CHECK(reports[k].episodeReturns.size() == 2);  // episodes end at 120 and 240; the third is cut
+    CHECK(d.truncated[119] == 1);
+    CHECK(d.truncated[239] == 1);
+    CHECK(d.truncated[299] == 1);  // cut by the budget
+    double total = 0;
+    for (Eigen::Index t = 0; t < 120; ++t) total += d.rewards(t);
+    CHECK(total == Approx(reports[k].episodeReturns[0]));
+    CHECK(d.actions.cwiseAbs().maxCoeff() <= 1.0);
+    for (Eigen::Index t = 0; t < d.size(); ++t) {
+      // r = -|v_x - v*| - 0.1 ||a||^2: the speed error is r + 0.1 ||a||^2 <= 0.
+      REQUIRE(d.rewards(t) + 0.1 * d.actions.row(t).squaredNorm() <= 1e-12);
+      if (t + 1 < d.size() && !d.truncated[static_cast<std::size_t>(t)])
+        REQUIRE(d.nextObservations.row(t) == d.observations.row(t + 1));
+    }
+  }
+  // The same seed gives the same data with two threads; another seed differs.
+  o.threads = 2;
+  Rng again(12);
+  CHECK(collectSacDataset(env, tasks, o, again) == ds);
+  Rng other(13);
+  CHECK_FALSE(collectSacDataset(env, tasks, o, other) == ds);
+  o.warmupSteps = -1;
+  CHECK_THROWS_AS(collectSacDataset(env, tasks, o, rng), InvalidArgument);
 }
