@@ -33,7 +33,9 @@ foreach(src IN LISTS _test_sources)
   metapref_add_test(${name} "${src}")
 endforeach()
 
-# Header self-containment: one generated translation unit per public header.
+# Header self-containment: one generated translation unit per public header (compile-only, so
+# the sanitizer build of ./scripts/test skips it).
+if(NOT METAPREF_SANITIZE)
 file(GLOB_RECURSE _public CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/include/metapref/*.hpp")
 list(FILTER _public EXCLUDE REGEX "/detail/")
 set(_tus "")
@@ -49,6 +51,7 @@ target_link_libraries(metapref_header_check PRIVATE metapref::metapref metapref_
 # Optional headers with their own dependencies are checked only when those are present.
 if(TARGET metapref_human)
   target_link_libraries(metapref_header_check PRIVATE metapref_human)
+endif()
 endif()
 
 # Extra per-area test registrations (package consumers, browser tests, ...) live in

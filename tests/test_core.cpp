@@ -2,12 +2,6 @@
 // writes, the checked binary reader/writer and its CRC-32, the seeded random helpers, the
 // deterministic parallelFor, the exception hierarchy and the message format of the checks.
 
-// g++ 12 at -O3 reports a false -Wrestrict (GCC bug 105329) inside metapref::writeFileAtomically()
-// where it builds "." + filename; remove this once core/file.hpp builds that name with +=.
-#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ == 12
-#pragma GCC diagnostic ignored "-Wrestrict"
-#endif
-
 #include <catch2/catch.hpp>
 
 #include <unistd.h>

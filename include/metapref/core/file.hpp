@@ -66,7 +66,10 @@ inline void writeFileAtomically(const std::filesystem::path& path, std::string_v
   constexpr std::string_view where = "metapref::writeFileAtomically()";
   const std::filesystem::path dir =
       path.has_parent_path() ? path.parent_path() : std::filesystem::path(".");
-  std::string tmpl = (dir / ("." + path.filename().string() + ".tmp.XXXXXX")).string();
+  std::string hidden(".");  // += rather than "." + s: g++ 12 reports a false -Wrestrict on the latter
+  hidden += path.filename().string();
+  hidden += ".tmp.XXXXXX";
+  std::string tmpl = (dir / hidden).string();
   const int fd = ::mkstemp(tmpl.data());
   if (fd < 0) detail::fail<IoError>(where, "cannot create a temporary file in `" + dir.string() + "`: " + detail::errnoText());
   std::size_t done = 0;
