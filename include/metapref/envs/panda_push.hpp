@@ -153,8 +153,12 @@ class PandaPush {
 
   //! (flange x, y, z, block x, y).
   Observation observation() const {
+    // Element-wise (GCC 12 with AVX-512 warns falsely on a comma initializer of a Vector3d).
+    const Eigen::Vector3d e = arm_.endEffector();
     Observation o(5);
-    o << arm_.endEffector(), block_;
+    for (int i = 0; i < 3; ++i) o(i) = e(i);
+    o(3) = block_.x();
+    o(4) = block_.y();
     return o;
   }
   Eigen::Index observationDim() const { return 5; }
@@ -163,13 +167,13 @@ class PandaPush {
   Eigen::VectorXd actionHigh() const { return Eigen::VectorXd::Constant(3, 1.0); }
   //! The workspace box (1 cm slack) for the flange; the block is unbounded.
   Eigen::VectorXd observationLow() const {
-    Eigen::VectorXd lo(5);
-    lo << (options_.arm.workspaceLow.array() - 0.01).matrix(), Eigen::Vector2d::Constant(-std::numeric_limits<double>::infinity());
+    Eigen::VectorXd lo = Eigen::VectorXd::Constant(5, -std::numeric_limits<double>::infinity());
+    for (int i = 0; i < 3; ++i) lo(i) = options_.arm.workspaceLow(i) - 0.01;
     return lo;
   }
   Eigen::VectorXd observationHigh() const {
-    Eigen::VectorXd hi(5);
-    hi << (options_.arm.workspaceHigh.array() + 0.01).matrix(), Eigen::Vector2d::Constant(std::numeric_limits<double>::infinity());
+    Eigen::VectorXd hi = Eigen::VectorXd::Constant(5, std::numeric_limits<double>::infinity());
+    for (int i = 0; i < 3; ++i) hi(i) = options_.arm.workspaceHigh(i) + 0.01;
     return hi;
   }
 
