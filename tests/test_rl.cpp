@@ -568,6 +568,43 @@ TEST_CASE("Sac: an update allocates nothing once its workspaces are sized (one t
 #endif
 }
 
+namespace {
+// A reward source that writes a constant (to see that Sac::update trains on the source's rewards).
+struct ConstantReward {
+  float value = 7.0f;
+  void fill(rl::ReplayBuffer<float>&, rl::TransitionBatch<float>& batch, Rng&) const { batch.rewards.setConstant(value); }
+};
+static_assert(rl::RewardSource<ConstantReward, float>);
+static_assert(rl::RewardSource<rl::TrueReward, float>);
+static_assert(rl::RewardSource<rl::StateEntropyReward, float>);
+static_assert(!rl::RewardSource<int, float>);
+}  // namespace
+
+TEST_CASE("Sac: update(buffer, source) trains on the source's rewards (constant, state entropy)", "[rl][sac]") {
+  Rng rng(46);
+  rl::Sac<float>::Options o;
+  o.hidden = {16};
+  o.batchSize = 32;
+  rl::Sac<float> sac(3, 2, o, rng);
+  rl::ReplayBuffer<float> buffer(3, 2, {.capacity = 100});
+  for (int t = 0; t < 100; ++t) {
+    Eigen::VectorXd s = test::randomMatrix(3, 1, rng).col(0);
+    buffer.add(s, sac.act(s, rng), -1.0, s, true, false);  // every transition terminal: y = r
+  }
+  ConstantReward constant;
+  sac.update(buffer, constant, rng);
+  CHECK(sac.lastTargets().minCoeff() == 7.0f);
+  CHECK(sac.lastTargets().maxCoeff() == 7.0f);
+  rl::StateEntropyReward entropy({.k = 5, .candidates = 50});
+  sac.update(buffer, entropy, rng);
+  CHECK(sac.lastTargets().minCoeff() >= 0.0f);  // distances over a standard deviation
+  CHECK(sac.lastTargets().maxCoeff() > 0.0f);
+  CHECK(entropy.statistics().count() == 32.0);
+  rl::TrueReward truth;
+  sac.update(buffer, truth, rng);
+  CHECK(sac.lastTargets().maxCoeff() == -1.0f);
+}
+
 // ---------------------------------------------------------------- state entropy
 
 TEST_CASE("RunningMeanStd: the merged moments equal a two-pass computation", "[rl][entropy]") {
