@@ -197,6 +197,14 @@ int run(const Args& a) {
   if (nValid > 0 && a.support + a.query > a.validationComparisons)
     throw BadArgument("--validation-comparisons: expected >= support + query = " +
                       std::to_string(a.support + a.query) + ", got " + std::to_string(a.validationComparisons));
+  // The output folder must be writable before minutes of work, not after.
+  if (a.out.empty() || std::filesystem::is_directory(a.out))
+    throw BadArgument("--out: expected a file name, got `" + a.out.string() + "`");
+  try {
+    if (a.out.has_parent_path()) std::filesystem::create_directories(a.out.parent_path());
+  } catch (const std::filesystem::filesystem_error& e) {
+    throw BadArgument("--out: cannot create the folder of `" + a.out.string() + "` (" + e.code().message() + ")");
+  }
   Trainer trainer(model, Learner({.innerSteps = a.innerSteps}, PerTensorLr({.initial = a.innerLr})), to);
 
   std::cerr << "pretrain: env " << a.env << ", " << nTrain << " training and " << nValid

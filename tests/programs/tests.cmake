@@ -6,6 +6,7 @@
 #   programs.<prog>.help              --help exits 0
 #   programs.fewshot_pbrl.bad.<case>  a bad argument stops it with exit code 2 and a one-line
 #                                     message naming the argument
+#   programs.pretrain.bad.<case>      the same for pretrain
 #   programs.pretrain.tiny            a few outer steps write a checkpoint (fixture)
 #   programs.fewshot_pbrl.summary     a tiny fewshot run writes summary.json with every key
 #   programs.fewshot_pbrl.resume      a run stopped mid-way and rerun ends as an uninterrupted one
@@ -46,6 +47,18 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   _metapref_bad(missing_checkpoint "--pretrained: no such file" --method init --pretrained ${_pw}/nowhere.ckpt)
   _metapref_bad(damaged_checkpoint "--pretrained: .*bad magic" --method fewshot
                 --pretrained ${CMAKE_CURRENT_LIST_DIR}/tests.cmake)
+
+  # pretrain's bad arguments: name, regex on stderr, then its arguments.
+  function(_metapref_pretrain_bad name regex)
+    add_test(NAME programs.pretrain.bad.${name}
+      COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:pretrain>;${ARGN}" -DEXPECT_RC=2 "-DEXPECT_REGEX=${regex}"
+        -DONE_LINE=ON -P ${_expect})
+    set(_tests ${_tests} programs.pretrain.bad.${name} PARENT_SCOPE)
+  endfunction()
+  _metapref_pretrain_bad(unknown_env "--env" --env moon_lander --out ${_pw}/x.ckpt)
+  _metapref_pretrain_bad(tasks_per_batch "--tasks-per-batch: expected <= 16" --env point_mass --out ${_pw}/x.ckpt
+                         --tasks-per-batch 17)
+  _metapref_pretrain_bad(out_is_folder "--out: expected a file name" --env point_mass --out ${CMAKE_CURRENT_LIST_DIR})
 
   # End to end with tiny sizes: the checkpoint is a fixture of the tests after it.
   set(_e2e_args "-DPRETRAIN=$<TARGET_FILE:pretrain>" "-DFEWSHOT=${_fs}" "-DWORK=${_pw}/e2e")
