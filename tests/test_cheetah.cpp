@@ -325,12 +325,12 @@ TEST_CASE("Cheetah: task family 0.25..2.75 with 1.5 held out, bounds, scene, opt
 TEST_CASE("collectSacDataset: SAC replay data per task at a tiny budget, deterministic for any thread count",
           "[data][sac][cheetah]") {
   SacDataOptions o;
-  o.stepsPerTask = 300;
+  o.stepsPerTask = 250;
   o.warmupSteps = 100;
   o.sac.hidden = {16, 16};
   o.sac.batchSize = 32;
   CheetahOptions co;
-  co.maxEpisodeSteps = 120;  // several episodes within the budget
+  co.maxEpisodeSteps = 100;  // several episodes within the budget
   const Cheetah env(co);
   const std::vector<Task> tasks{{0.5}, {2.5}};
   Rng rng(12);
@@ -339,18 +339,19 @@ TEST_CASE("collectSacDataset: SAC replay data per task at a tiny budget, determi
   CHECK(ds.envName() == "cheetah_velocity");
   REQUIRE(ds.taskCount() == 2);
   CHECK(ds.tasks() == tasks);
-  CHECK(ds.transitionCount() == 600);
+  CHECK(ds.transitionCount() == 500);
   REQUIRE(reports.size() == 2);
   for (std::size_t k = 0; k < 2; ++k) {
     const TaskData& d = ds.taskData(k);
     d.validate("test");
-    CHECK(reports[k].updates == 200);
-    CHECK(reports[k].episodeReturns.size() == 2);  // episodes end at 120 and 240; the third is cut
-    CHECK(d.truncated[119] == 1);
-    CHECK(d.truncated[239] == 1);
-    CHECK(d.truncated[299] == 1);  // cut by the budget
+    CHECK(reports[k].updates == 150);
+    CHECK(reports[k].episodeReturns.size() == 2);  // episodes end at 100 and 200; the third is cut
+    CHECK(d.truncated[99] == 1);
+    CHECK(d.truncated[199] == 1);
+    CHECK(d.truncated[249] == 1);  // cut by the budget
+    CHECK(d.truncated[150] == 0);
     double total = 0;
-    for (Eigen::Index t = 0; t < 120; ++t) total += d.rewards(t);
+    for (Eigen::Index t = 0; t < 100; ++t) total += d.rewards(t);
     CHECK(total == Approx(reports[k].episodeReturns[0]));
     CHECK(d.actions.cwiseAbs().maxCoeff() <= 1.0);
     for (Eigen::Index t = 0; t < d.size(); ++t) {

@@ -10,6 +10,8 @@
 #include <Eigen/Geometry>
 
 #include <metapref/data/collect.hpp>
+#include <metapref/envs/any_environment.hpp>
+#include <metapref/envs/cheetah.hpp>
 #include <metapref/envs/panda_push.hpp>
 #include <metapref/envs/panda_reach.hpp>
 
@@ -347,4 +349,24 @@ TEST_CASE("PandaPush: the paper's data mix through collectDataset; replay; scene
   CHECK(s.goal->center == env.goal());
   CHECK(s.bodies.size() == 2);  // fingertip, block
   CHECK_THROWS_AS(other.setTask({0.1}), DimensionError);
+}
+
+TEST_CASE("Panda and cheetah tasks work through AnyEnvironment and a registry by name", "[envs][panda]") {
+  EnvironmentRegistry r = EnvironmentRegistry::builtin();
+  if (!r.contains("panda_reach")) r.add<PandaReach>();
+  if (!r.contains("panda_push")) r.add<PandaPush>();
+  if (!r.contains("cheetah_velocity")) r.add<Cheetah>();
+  for (const char* name : {"panda_reach", "panda_push", "cheetah_velocity"}) {
+    INFO(name);
+    AnyEnvironment env = r.make(name);
+    const TaskFamily f = r.family(name);
+    CHECK(f.env == name);
+    CHECK(std::string(env.name()) == name);
+    Rng rng(1);
+    env.setTask(f.train[0]);
+    env.reset(rng);
+    const StepResult s = env.step(uniformAction(env, rng));
+    CHECK(s.observation.size() == env.observationDim());
+    CHECK(env.hasScriptedAction() == (std::string(name) != "cheetah_velocity"));
+  }
 }
