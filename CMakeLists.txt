@@ -25,6 +25,30 @@ target_link_libraries(metapref INTERFACE Eigen3::Eigen)
 find_package(Threads REQUIRED)
 target_link_libraries(metapref INTERFACE Threads::Threads)
 
+# Optional: the human teachers' browser server (teacher/web.hpp) needs cpp-httplib and
+# nlohmann-json.  metapref::human exists only when both are found (Debian's libcpp-httplib-dev
+# ships a pkg-config file, no CMake config, so pkg-config is the fallback).
+find_package(nlohmann_json 3 CONFIG QUIET)
+find_package(httplib CONFIG QUIET)
+set(METAPREF_HUMAN_HTTPLIB "")
+if(TARGET httplib::httplib)
+  set(METAPREF_HUMAN_HTTPLIB httplib::httplib)
+else()
+  find_package(PkgConfig QUIET)
+  if(PkgConfig_FOUND)
+    pkg_check_modules(METAPREF_HTTPLIB QUIET IMPORTED_TARGET cpp-httplib)
+    if(TARGET PkgConfig::METAPREF_HTTPLIB)
+      set(METAPREF_HUMAN_HTTPLIB PkgConfig::METAPREF_HTTPLIB)
+    endif()
+  endif()
+endif()
+if(METAPREF_HUMAN_HTTPLIB AND TARGET nlohmann_json::nlohmann_json)
+  add_library(metapref_human INTERFACE)
+  add_library(metapref::human ALIAS metapref_human)
+  set_target_properties(metapref_human PROPERTIES EXPORT_NAME human)
+  target_link_libraries(metapref_human INTERFACE metapref ${METAPREF_HUMAN_HTTPLIB} nlohmann_json::nlohmann_json)
+endif()
+
 # Developer-only flags: linked by our tests, examples and benchmarks, never exported.
 add_library(metapref_dev INTERFACE)
 target_compile_options(metapref_dev INTERFACE
@@ -76,4 +100,10 @@ if(METAPREF_INSTALL)
           DESTINATION "${METAPREF_CMAKE_DIR}")
   install(FILES LICENSE DESTINATION "${CMAKE_INSTALL_DATADIR}/doc/metapref")
   export(EXPORT metaprefTargets NAMESPACE metapref:: FILE "${PROJECT_BINARY_DIR}/metaprefTargets.cmake")
+  if(TARGET metapref_human)
+    # A separate export set, loaded by the package config only when its dependencies are found.
+    install(TARGETS metapref_human EXPORT metaprefHumanTargets)
+    install(EXPORT metaprefHumanTargets NAMESPACE metapref:: DESTINATION "${METAPREF_CMAKE_DIR}")
+    export(EXPORT metaprefHumanTargets NAMESPACE metapref:: FILE "${PROJECT_BINARY_DIR}/metaprefHumanTargets.cmake")
+  endif()
 endif()
