@@ -292,8 +292,10 @@ struct Reporter {
     const metapref::MetricsRow& m = p.last;
     if (tty) {
       std::cerr << "\r\033[K" << method << ": step " << p.envSteps << "/" << p.totalSteps << "  queries "
-                << m.queriesAsked << "/" << budget << "  eval return " << fixed(m.eval.meanReturn, 1) << "  success "
-                << fixed(m.eval.successRate, 2) << "  " << fixed(m.wallSeconds, 0) << " s" << std::flush;
+                << m.queriesAsked << "/" << budget << "  eval return "
+                << (m.eval.episodes > 0 ? fixed(m.eval.meanReturn, 1) + "  success " + fixed(m.eval.successRate, 2)
+                                        : std::string("(none yet)"))
+                << "  " << fixed(m.wallSeconds, 0) << " s" << std::flush;
       return;
     }
     if (p.event == "eval")
