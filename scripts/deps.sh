@@ -4,6 +4,12 @@ metapref_need_packages() {
   local missing=()
   local p
   for p in "$@"; do
+    # Node.js may come from another apt source (e.g. NodeSource's nodejs, which carries npm and
+    # conflicts with Debian's npm package): a working command counts as installed.
+    case "$p" in
+      nodejs) command -v node >/dev/null 2>&1 && continue ;;
+      npm) command -v npm >/dev/null 2>&1 && continue ;;
+    esac
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
   done
   [ ${#missing[@]} -eq 0 ] && return 0
