@@ -140,7 +140,7 @@ TEST_CASE("HumanLabelLog: a crash mid-write leaves a torn last line that is drop
   CHECK(again.find(0, 2) == Label::Equal);
 }
 
-TEST_CASE("HumanLabelLog: unreadable lines are skipped and counted; the resume rule matches starts", "[human]") {
+TEST_CASE("HumanLabelLog: unreadable lines are skipped and counted - the resume rule matches starts", "[human]") {
   const auto p = freshFile("garbage.jsonl");
   {
     std::ofstream f(p);
@@ -161,7 +161,7 @@ TEST_CASE("HumanLabelLog: unreadable lines are skipped and counted; the resume r
   CHECK(log.resume(queries(10, 3)).session == 1);
 }
 
-TEST_CASE("sceneFunction: scenes rebuilt from observations, goal removed; others draw nothing", "[human]") {
+TEST_CASE("sceneFunction: scenes rebuilt from observations, goal removed - others draw nothing", "[human]") {
   const SceneFunction pm = sceneFunction(PointMass{});
   Eigen::VectorXd obs(4);
   obs << 0.2, -0.1, 0.1, 0.0;
@@ -198,6 +198,18 @@ TEST_CASE("textPlot: start, end and path land where the body went", "[human]") {
   std::size_t dots = 0;
   for (const auto& row : grid) dots += static_cast<std::size_t>(std::count(row.begin(), row.end(), '.'));
   CHECK(dots >= 4);
+  // A small motion is magnified: the path spans the plot and the zoom is marked.
+  const auto small = textPlot(segmentScenes(line({0.0, 0.0}, {0.01, 0.01}, 0), sceneFunction(PointMass{})), 20, 10);
+  CHECK_THAT(small[0], Contains("zoom x"));
+  auto find = [&](char c) {
+    for (std::size_t r = 0; r < small.size(); ++r)
+      if (const auto col = small[r].find(c); col != std::string::npos) return std::pair<std::size_t, std::size_t>{r, col};
+    return std::pair<std::size_t, std::size_t>{99, 99};
+  };
+  const auto [sr, sc] = find('S');
+  const auto [er, ec] = find('E');
+  CHECK((sr >= 7 && sr <= 9 && sc <= 4));    // 15% in from the lower-left corner
+  CHECK((er >= 1 && er <= 2 && ec >= 15));   // 15% in from the upper-right corner
   const auto none = textPlot({}, 20, 5);
   CHECK_THAT(none[2], Contains("no drawing"));
   CHECK_THROWS_WITH(textPlot(scenes, 5, 10), Contains("width"));
@@ -243,19 +255,15 @@ TEST_CASE("TerminalTeacher: q stops feedback for the run, also after a restart",
   CHECK(log.answeredCount() == 1);
 }
 
-TEST_CASE("TerminalTeacher: the end of the input counts as stop; a half-answered session resumes", "[human]") {
+TEST_CASE("TerminalTeacher: the end of the input is no answer - a half-answered session resumes", "[human]") {
   const auto p = freshFile("terminal_eof.jsonl");
   const auto q = queries(100, 3);
-  const FeedbackSession part = runTerminal(p, q, "=");
-  CHECK(part.labels == std::vector<Label>{Label::Equal, Label::Skipped, Label::Skipped});
-  CHECK(part.stop);
-  // A stop was logged: remove it by rewriting the log without it, as if the crash came first.
+  CHECK_THROWS_AS(runTerminal(p, q, "="), IoError);  // the terminal closed after one answer
   {
     HumanLabelLog log(p);
-    REQUIRE(log.stopped());
+    CHECK(!log.stopped());
+    CHECK(log.answeredCount() == 1);
   }
-  const std::string text = slurp(p);
-  std::ofstream(p, std::ios::trunc) << text.substr(0, text.find("{\"session\":0,\"stop\""));
   std::string screen;
   const FeedbackSession rest = runTerminal(p, q, "12", &screen);
   CHECK(rest.labels == std::vector<Label>{Label::Equal, Label::FirstPreferred, Label::SecondPreferred});

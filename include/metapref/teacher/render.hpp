@@ -12,7 +12,8 @@
  * labelling for an unknown task judges the behaviour and never reads the answer off the screen.
  *
  * `textPlot()` draws the scenes of one segment in a character grid (top-down for point masses,
- * the arm pose sequence for arms):
+ * the arm pose sequence for arms; a lone body that moves less than 15% of the arena is shown
+ * magnified around its path, marked "zoom xN" in the top-left corner):
  *   `#` walls, `.` the path of the first body, `S` / `E` its first and last position,
  *   `a`..`d` the links at four times through the segment (`d` the last), `o` bodies at the end.
  */
@@ -97,11 +98,35 @@ inline std::vector<std::string> textPlot(const std::vector<Scene>& scenes, int w
                                                        std::min<std::size_t>(msg.size(), grid[0].size()));
     return grid;
   }
-  const Eigen::Vector2d lo = scenes.front().lower, hi = scenes.front().upper;
-  const Eigen::Vector2d span = (hi - lo).cwiseMax(1e-9);
+  Eigen::Vector2d lo = scenes.front().lower, hi = scenes.front().upper;
+  // Zoom in on the path of a lone body that moves less than 15% of the arena.
+  double zoom = 1.0;
+  bool anyLinks = false, allBodies = true;
+  Eigen::Vector2d pmin = Eigen::Vector2d::Constant(1e300), pmax = Eigen::Vector2d::Constant(-1e300);
+  for (const Scene& s : scenes) {
+    anyLinks = anyLinks || !s.links.empty();
+    if (s.bodies.empty()) {
+      allBodies = false;
+      continue;
+    }
+    pmin = pmin.cwiseMin(s.bodies.front().center);
+    pmax = pmax.cwiseMax(s.bodies.front().center);
+  }
+  const double arena = (hi - lo).maxCoeff();
+  if (!anyLinks && allBodies && arena > 0) {
+    const double extent = std::max((pmax - pmin).maxCoeff(), 1e-4 * arena);
+    if (extent < 0.15 * arena) {
+      const double side = extent / 0.7;
+      const Eigen::Vector2d c = 0.5 * (pmin + pmax);
+      lo = c - Eigen::Vector2d::Constant(side / 2);
+      hi = c + Eigen::Vector2d::Constant(side / 2);
+      zoom = arena / side;
+    }
+  }
+  const Eigen::Vector2d span = (hi - lo).cwiseMax(1e-12);
   auto put = [&](const Eigen::Vector2d& p, char c) {
     const double fx = (p.x() - lo.x()) / span.x(), fy = (p.y() - lo.y()) / span.y();
-    if (!std::isfinite(fx) || !std::isfinite(fy)) return;
+    if (!std::isfinite(fx) || !std::isfinite(fy) || fx < 0 || fx > 1 || fy < 0 || fy > 1) return;
     const int col = std::clamp(static_cast<int>(std::floor(fx * width)), 0, width - 1);
     const int row = std::clamp(height - 1 - static_cast<int>(std::floor(fy * height)), 0, height - 1);
     grid[static_cast<std::size_t>(row)][static_cast<std::size_t>(col)] = c;
@@ -123,6 +148,10 @@ inline std::vector<std::string> textPlot(const std::vector<Scene>& scenes, int w
   for (const SceneCircle& b : scenes.back().bodies) put(b.center, 'o');
   if (!scenes.front().bodies.empty()) put(scenes.front().bodies.front().center, 'S');
   if (!scenes.back().bodies.empty()) put(scenes.back().bodies.front().center, 'E');
+  if (zoom > 1.0) {
+    const std::string note = "zoom x" + std::to_string(static_cast<long long>(std::lround(zoom)));
+    grid.front().replace(0, std::min(note.size(), grid.front().size()), note, 0, std::min(note.size(), grid.front().size()));
+  }
   return grid;
 }
 

@@ -5,7 +5,9 @@
  *
  * Keys: `1` left (first) is better, `2` right (second) is better, `=` about equal, `s` can't
  * tell (skip), `q` stop feedback for the run (FeedbackSession::stop; the session's remaining
- * queries come back Skipped).  Other bytes are ignored; the end of the input counts as `q`.
+ * queries come back Skipped).  Other bytes are ignored.  The end of the input (a closed
+ * terminal) throws IoError without logging a stop, like a crash: the answers so far are in the
+ * log and a restart asks only the rest.
  * Keys are read byte by byte from a file descriptor (standard input by default, or a pty /
  * pipe in tests); when it is a terminal it is switched to non-canonical, no-echo mode for the
  * session and restored afterwards.  The screen goes to the given std::ostream (the library
@@ -88,7 +90,10 @@ class TerminalTeacher {
       if (r.answers[i]) continue;
       draw(queries[i], r.session, static_cast<std::int64_t>(i), n);
       const int key = readKey();
-      if (key == 'q' || key < 0) {
+      if (key < 0)  // a closed terminal is no answer: nothing is logged, a restart asks again
+        detail::fail<IoError>("metapref::TerminalTeacher::labelSession()",
+                              "the input ended during a session; its answers so far are in the log");
+      if (key == 'q') {
         log_->appendStop(r.session);
         *out_ << "Feedback stopped for this run.\n" << std::flush;
         fb.stop = true;
