@@ -47,6 +47,8 @@ if(METAPREF_HUMAN_HTTPLIB AND TARGET nlohmann_json::nlohmann_json)
   add_library(metapref::human ALIAS metapref_human)
   set_target_properties(metapref_human PROPERTIES EXPORT_NAME human)
   target_link_libraries(metapref_human INTERFACE metapref ${METAPREF_HUMAN_HTTPLIB} nlohmann_json::nlohmann_json)
+  # Lets programs that also build without it (examples/fewshot_pbrl) offer --teacher web.
+  target_compile_definitions(metapref_human INTERFACE METAPREF_HAS_WEB_TEACHER=1)
 endif()
 
 # Developer-only flags: linked by our tests, examples and benchmarks, never exported.
