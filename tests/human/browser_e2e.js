@@ -50,7 +50,7 @@ function fail(msg) { throw new Error(msg); }
     let lastId = "";
     for (let i = 0; i < actions.length; ++i) {
       if (i === 3) {
-        await page.waitForFunction(() => document.body.dataset.phase !== "labelling", null, { timeout: 30000 }).catch(() => {});
+        await page.waitForFunction(() => document.body.dataset.phase !== "labelling", null, { timeout: 5000 }).catch(() => {});
         const phase = await page.evaluate(() => document.body.dataset.phase);
         if (phase === "training") await page.screenshot({ path: path.join(outDir, "web_teacher_training.png") });
       }
