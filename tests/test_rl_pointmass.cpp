@@ -1,8 +1,10 @@
-// SAC on the built-in point mass with the true reward, at the held-out goal (-0.75, 0.8).  Both
-// runs are [.slow]: the point moves at most 0.1 m/s (2 mm per step), so SAC needs tens of
+// SAC on the built-in point mass with the true reward, at the held-out goal (-0.75, 0.8).  The run
+// is [.slow]: the point moves at most 0.1 m/s (2 mm per step), so SAC needs tens of
 // thousands of steps (the fast learning test is the 1-D task in test_rl.cpp).  Calibration with
 // these seeds: the small agent's final distance falls from 0.33 to about 0.03 by 36k-40k steps
-// (return -99 -> -50 over 300 steps).
+// (return -99 -> -50 over 300 steps); this test measured -46.6 and 0.021 at 45k steps.  (A
+// paper-sized agent, 2x256 with batch 256 on 1000-step episodes, reached the goal by 22k-30k steps
+// in one build and was still 0.076 away at 30k in another, so it is not a test yet.)
 #include <catch2/catch.hpp>
 
 #include <chrono>
@@ -78,18 +80,4 @@ TEST_CASE("Sac: learns the point mass (goal (-0.75, 0.8), 300-step episodes) wit
                         << ", " << r.seconds << " s");
   CHECK(r.returnAfter > -60.0);
   CHECK(r.distanceAfter < 0.06);
-}
-
-TEST_CASE("Sac: paper-sized agent (2x256, batch 256) learns the point mass with 1000-step episodes in 30k steps",
-          "[.slow][rl][sac][learning][envs]") {
-  PointMassOptions po;  // the paper's settings
-  auto o = rl::Sac<float>::smallTaskOptions();
-  o.batchSize = 256;
-  // Calibration (seed 11): final distance 0.32 -> 0.015 (the goal: the episode terminates) from
-  // 22k steps on; return -326 -> -72 at 28k.
-  const RunResult r = run(o, po, 30000, 1000, 11);
-  INFO("return before " << r.returnBefore << ", after " << r.returnAfter << ", final distance " << r.distanceAfter
-                        << ", " << r.seconds << " s");
-  CHECK(r.returnAfter > -110.0);
-  CHECK(r.distanceAfter < 0.03);
 }
