@@ -2,6 +2,8 @@
 // determinism, replay, tasks, scenes and the registry.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
+
 #include <array>
 #include <chrono>
 #include <cmath>
@@ -486,8 +488,15 @@ TEST_CASE("Reacher: the task family matches the paper", "[envs][reacher]") {
 
 // ---------------------------------------------------------------- common
 
+// The tasks of this file (issue 4's planar 2-D-action tasks); the cheetah and the Panda tasks,
+// also in the registry, have their own tests (test_cheetah.cpp, test_panda.cpp).
+const std::vector<std::string>& planarTaskNames() {
+  static const std::vector<std::string> names{"point_mass", "point_mass_barrier", "reacher"};
+  return names;
+}
+
 TEST_CASE("Environments: the same seed gives bit-identical rollouts", "[envs]") {
-  for (const std::string& name : EnvironmentRegistry::builtin().names()) {
+  for (const std::string& name : planarTaskNames()) {
     INFO(name);
     const AnyEnvironment env = makeEnvironment(name);
     const Trace a = rollout(env, 42, 1200), b = rollout(env, 42, 1200), c = rollout(env, 43, 1200);
@@ -497,7 +506,7 @@ TEST_CASE("Environments: the same seed gives bit-identical rollouts", "[envs]") 
 }
 
 TEST_CASE("Environments: setState replays a trajectory exactly", "[envs]") {
-  for (const std::string& name : EnvironmentRegistry::builtin().names()) {
+  for (const std::string& name : planarTaskNames()) {
     INFO(name);
     AnyEnvironment env = makeEnvironment(name);
     Rng rng(5);
@@ -527,7 +536,7 @@ TEST_CASE("Environments: setState replays a trajectory exactly", "[envs]") {
 }
 
 TEST_CASE("Environments: sizes, bounds and scenes", "[envs]") {
-  for (const std::string& name : EnvironmentRegistry::builtin().names()) {
+  for (const std::string& name : planarTaskNames()) {
     INFO(name);
     AnyEnvironment env = makeEnvironment(name);
     CHECK(std::string(env.name()) == name);  // (no string_view: catch_main may be C++14 under clang)
@@ -597,10 +606,13 @@ TEST_CASE("Tasks: compare, print and serialize; families list 16/2, 16/2, 12/1 t
 
 TEST_CASE("EnvironmentRegistry: builds by name, copies deeply, rejects unknown names", "[envs]") {
   const EnvironmentRegistry reg = EnvironmentRegistry::builtin();
-  CHECK(reg.names() == std::vector<std::string>{"point_mass", "point_mass_barrier", "reacher"});
+  const std::vector<std::string> names = reg.names();
+  for (const char* n : {"point_mass", "point_mass_barrier", "reacher", "cheetah_velocity", "panda_reach", "panda_push"})
+    CHECK(std::find(names.begin(), names.end(), n) != names.end());
+  CHECK(names.size() == 6);
   CHECK_THROWS_WITH(reg.make("cheetah"),
                     Contains("metapref::EnvironmentRegistry::make(): unknown environment") &&
-                        Contains("point_mass, point_mass_barrier, reacher") && Contains("`cheetah`"));
+                        Contains("point_mass") && Contains("panda_push") && Contains("`cheetah`"));
   CHECK_THROWS_AS(makeTaskFamily("nope"), InvalidArgument);
 
   AnyEnvironment a = makeEnvironment("point_mass");
@@ -635,7 +647,7 @@ TEST_CASE("Options: validate() rejects bad constants", "[envs]") {
 }
 
 TEST_CASE("Environments: step throughput (informational)", "[envs][.slow]") {
-  for (const std::string& name : EnvironmentRegistry::builtin().names()) {
+  for (const std::string& name : planarTaskNames()) {
     AnyEnvironment env = makeEnvironment(name);
     Rng rng(1);
     env.reset(rng);

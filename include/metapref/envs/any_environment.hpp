@@ -28,7 +28,10 @@
 #include <vector>
 
 #include "metapref/core/check.hpp"
+#include "metapref/envs/cheetah.hpp"
 #include "metapref/envs/concepts.hpp"
+#include "metapref/envs/panda_push.hpp"
+#include "metapref/envs/panda_reach.hpp"
 #include "metapref/envs/point_mass.hpp"
 #include "metapref/envs/point_mass_barrier.hpp"
 #include "metapref/envs/reacher.hpp"
@@ -170,6 +173,9 @@ class EnvironmentRegistry {
     r.add<PointMass>();
     r.add<PointMassBarrier>();
     r.add<Reacher>();
+    r.add<Cheetah>();
+    r.add<PandaReach>();
+    r.add<PandaPush>();
     return r;
   }
 
