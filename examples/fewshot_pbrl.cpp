@@ -206,7 +206,8 @@ metapref::AnyEnvironment makeEnv(const Args& a) {
 //! The goal's documented range, checked before the environment's own check.
 void checkGoal(const Args& a, const metapref::Task& goal, metapref::AnyEnvironment& env) {
   const std::string got = goal.toString();
-  if (goal.size() != 2)
+  const bool planar = a.env == "point_mass" || a.env == "point_mass_barrier" || a.env == "reacher";
+  if (planar && goal.size() != 2)
     throw BadArgument("--goal: expected 2 numbers for " + a.env + ", got " + std::to_string(goal.size()) + " (" + got +
                       ")");
   if (a.env == "reacher" && !(goal[0] >= 0.0 && goal[0] <= 2 * std::numbers::pi))
@@ -474,7 +475,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> teachers = metapref::NoisyTeacherOptions::presetNames();
   teachers.push_back("web");
   teachers.push_back("terminal");
-  app.add_option("--env", a.env, "task family: point_mass, point_mass_barrier or reacher")
+  app.add_option("--env", a.env, "task family (the built-in registry's names)")
       ->capture_default_str()->check(CLI::IsMember(envs));
   app.add_option("--method", a.method, "fewshot, pebble, init or sac")
       ->capture_default_str()->check(CLI::IsMember({"fewshot", "pebble", "init", "sac"}));
