@@ -9,8 +9,8 @@
 //
 // Observed (Release, g++ 12, fixed seeds; identical for 1 and 2 threads): meta-training reaches a
 // post-adaptation query accuracy of 0.91 on the validation goals; final evaluation return
-// few-shot -79.3 (final goal distance 0.083) versus PEBBLE -130.8 (0.43).  About 35 s of CPU
-// (measured at 230 s wall on a 2-core machine shared with a load average of 10).
+// few-shot -79.3 (final goal distance 0.083) versus PEBBLE -130.8 (0.43).  36 s wall and 37 s CPU
+// on 2 cores (230 s wall when the machine was shared at a load average of 10).
 #include <catch2/catch.hpp>
 
 #include <chrono>
