@@ -59,6 +59,10 @@
 #include <metapref/query.hpp>
 #include <metapref/teacher.hpp>
 #include <metapref/trainer.hpp>
+#include <metapref/teacher/terminal.hpp>
+#ifdef METAPREF_HAS_WEB_TEACHER  // defined by the metapref::human target (cpp-httplib found)
+#include <metapref/teacher/web.hpp>
+#endif
 
 namespace {
 
@@ -96,6 +100,9 @@ struct Args {
   double rewardShift = -2.0;
   std::string rewardMode = "on-batch";
   std::int64_t stopAtStep = -1;  // hidden: return at this step as if killed (tests)
+  std::string host = "127.0.0.1";  // --teacher web
+  int port = 8080;
+  std::string token;
 };
 
 //! A bad argument: printed as one line, exit code 2.
@@ -135,8 +142,30 @@ CLI::Validator atLeast(std::int64_t lo) {
 //! The authors' oracle (scripted, discounted 0.99) or one of B-Pref's noisy presets.
 class ProgramTeacher {
  public:
-  explicit ProgramTeacher(const std::string& name) {
-    if (name == "oracle")
+  ProgramTeacher(const Args& a, const metapref::AnyEnvironment& env) {
+    const std::string& name = a.teacher;
+    const std::filesystem::path log = a.out / "human_labels.jsonl";
+    if (name == "terminal") {
+      metapref::TerminalTeacherOptions o;
+      o.logPath = log;
+      o.budget = a.queries;
+      t_ = metapref::TerminalTeacher(metapref::sceneFunction(env), std::cerr, o);
+    } else if (name == "web") {
+#ifdef METAPREF_HAS_WEB_TEACHER
+      metapref::WebTeacherOptions o;
+      o.host = a.host;
+      o.port = a.port;
+      o.token = a.token;
+      o.logPath = log;
+      o.metricsCsv = a.out / "metrics.csv";
+      o.budget = a.queries;
+      metapref::WebTeacher web(metapref::sceneFunction(env), o);
+      std::cerr << "fewshot_pbrl: answer the queries at " << web.url() << "\n";
+      t_ = std::move(web);
+#else
+      throw std::runtime_error("--teacher web: built without cpp-httplib (install libcpp-httplib-dev, rebuild)");
+#endif
+    } else if (name == "oracle")
       t_ = metapref::ScriptedTeacher({.discount = 0.99});
     else
       t_ = metapref::NoisyTeacher(metapref::NoisyTeacherOptions::preset(name));
@@ -148,9 +177,19 @@ class ProgramTeacher {
   void setMargin(double m) {
     if (auto* n = std::get_if<metapref::NoisyTeacher>(&t_)) n->setMargin(m);
   }
+  //! Tells the page that the run is over (no-op for the other teachers).
+  void finish() {
+#ifdef METAPREF_HAS_WEB_TEACHER
+    if (auto* w = std::get_if<metapref::WebTeacher>(&t_)) w->finish();
+#endif
+  }
 
  private:
-  std::variant<metapref::ScriptedTeacher, metapref::NoisyTeacher> t_;
+  std::variant<metapref::ScriptedTeacher, metapref::NoisyTeacher, metapref::TerminalTeacher
+#ifdef METAPREF_HAS_WEB_TEACHER
+               , metapref::WebTeacher
+#endif
+               > t_;
 };
 static_assert(metapref::MarginAwareTeacher<ProgramTeacher>);
 
@@ -335,11 +374,13 @@ metapref::RunSummary runTrainer(const Args& a, metapref::AnyEnvironment env, std
   o.bufferCapacity = std::max<std::int64_t>(a.steps, 1);
   o.seed = a.seed;
   query::QuerySchedule<ProgramSampler> schedule(ProgramSampler(a.sampler), {.uniformQueries = a.uniformQueries});
+  ProgramTeacher teacher(a, env);  // a copy of a WebTeacher is a handle to the same server
   PreferenceRL<AnyEnvironment, Updater, ProgramSampler, ProgramTeacher> trainer(
-      std::move(env), sac, std::move(updater), std::move(schedule), ProgramTeacher(a.teacher), o, a.out);
+      std::move(env), sac, std::move(updater), std::move(schedule), teacher, o, a.out);
   trainer.onProgress(Reporter{a.method, o.budget, isatty(fileno(stderr)) != 0});
   trainer.stopAtStep(a.stopAtStep);
   RunSummary s = trainer.run();
+  teacher.finish();
   if (isatty(fileno(stderr))) std::cerr << "\n";
   return s;
 }
@@ -348,10 +389,8 @@ int run(Args a) {
   using namespace metapref;
   namespace fs = std::filesystem;
   // 1. Every argument, before any work.
-  if (a.teacher == "web" || a.teacher == "terminal")
-    throw BadArgument("--teacher: `" + a.teacher +
-                      "` (a person) is not available yet (the human-feedback teachers come in a later issue); use "
-                      "oracle, mistake, noisy, skip, myopic or equal");
+  if ((a.teacher == "web" || a.teacher == "terminal") && a.method == "sac")
+    throw BadArgument("--teacher " + a.teacher + ": --method sac asks no queries");
   const TaskFamily family = makeTaskFamily(a.env);
   AnyEnvironment env = makeEnv(a);
   const Task goal = a.goal.empty() ? family.evaluation : Task(a.goal);
@@ -499,6 +538,10 @@ int main(int argc, char** argv) {
   app.add_option("--teacher", a.teacher,
                  "oracle (scripted, 0.99-discounted) or a B-Pref preset: mistake, noisy, skip, myopic, equal")
       ->capture_default_str()->check(CLI::IsMember(teachers));
+  app.add_option("--host", a.host, "--teacher web: address to serve the page on")->capture_default_str();
+  app.add_option("--port", a.port, "--teacher web: port (0: any free one, printed)")->capture_default_str()
+      ->check(CLI::Range(0, 65535));
+  app.add_option("--token", a.token, "--teacher web: access token required by the page's API (beyond loopback)");
   app.add_option("--sampler", a.sampler, "query sampler after the uniform first session: disagreement, uniform, "
                                          "entropy or kcenter")
       ->capture_default_str()->check(CLI::IsMember({"disagreement", "uniform", "entropy", "kcenter"}));

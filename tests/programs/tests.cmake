@@ -34,7 +34,7 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   _metapref_bad(unknown_env "--env" --env moon_lander)
   _metapref_bad(unknown_method "--method" --method dagger)
   _metapref_bad(unknown_teacher "--teacher" --teacher bob)
-  _metapref_bad(web_teacher "--teacher: `web`.*later issue" --teacher web)
+  _metapref_bad(web_teacher_sac "--teacher web: --method sac asks no queries" --teacher web --method sac)
   _metapref_bad(unknown_sampler "--sampler" --sampler best)
   _metapref_bad(zero_budget "--queries: expected >= 1, got 0" --method pebble --queries 0)
   _metapref_bad(negative_budget "--queries: expected >= 1, got -4" --method pebble --queries -4)
