@@ -84,6 +84,7 @@ void BM_forward(benchmark::State& state) {
   const Vec theta = model.initialParameters(rng);
   const auto batch = randomBatch(32, dIn, rng);
   Model::Workspace ws;
+  model.loss(theta, batch, ws);  // warm-up: sizes (and faults in) every workspace buffer
   for (auto _ : state) {
     double loss = model.loss(theta, batch, ws);
     benchmark::DoNotOptimize(loss);
@@ -102,6 +103,7 @@ void BM_inner_step(benchmark::State& state) {
   const RateLayout layout = RateLayout::of(model, 1);
   const Vec rates = Vec::Constant(policy.numRates(layout), 1e-3f);
   Model::Workspace ws;
+  model.lossAndGradientUnchecked(theta.data(), batch, grad.data(), ws);  // warm-up
   for (auto _ : state) {
     model.lossAndGradientUnchecked(theta.data(), batch, grad.data(), ws);
     detail::innerStep(policy, layout, 0, rates.data(), theta.data(), grad.data(), theta.data());
@@ -125,6 +127,7 @@ void BM_adaptation_40(benchmark::State& state) {
                                  .epochsBeforeFallback = 40,
                                  .maxEpochs = 40,
                                  .threads = static_cast<int>(state.range(1))});
+  adapter.update(labels, rng);  // warm-up
   for (auto _ : state) {
     const UpdateReport r = adapter.update(labels, rng);  // resets to the meta-parameters first
     if (r.epochs != 40) state.SkipWithError("the adaptation stopped early");
@@ -147,6 +150,7 @@ void outerStep(benchmark::State& state, int K, bool secondOrder) {
     tasks[t].query = randomBatch(32, dIn, rng);
     tasks[t].task = t;
   }
+  trainer.step(tasks);  // warm-up: the meta-batch's workspaces are large (fresh pages fault)
   for (auto _ : state) {
     double loss = trainer.step(tasks);
     benchmark::DoNotOptimize(loss);
