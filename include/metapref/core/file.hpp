@@ -242,6 +242,31 @@ class BinaryReader {
   std::size_t pos_ = 0;
 };
 
+/**
+ * Writes obj (anything with save(BinaryWriter&)) to `path` atomically, followed by the CRC-32 of
+ * its bytes.
+ */
+template <class T>
+void saveWithChecksum(const T& obj, const std::filesystem::path& path) {
+  BinaryWriter w;
+  obj.save(w);
+  w.putChecksum();
+  writeFileAtomically(path, w.bytes());
+}
+
+/**
+ * Reads into obj (anything with load(BinaryReader&)) a file written by saveWithChecksum(): the
+ * checksum is verified before any field is read, and trailing bytes are an error.
+ */
+template <class T>
+void loadWithChecksum(T& obj, const std::filesystem::path& path) {
+  const std::string bytes = readFile(path);
+  BinaryReader r(bytes, path.string());
+  r.verifyTrailingChecksum();
+  obj.load(r);
+  r.expectEnd();
+}
+
 }  // namespace metapref
 
 #endif

@@ -353,20 +353,9 @@ class ReplayBuffer {
   }
 
   //! Writes the buffer to a file atomically, with a trailing CRC-32.
-  void save(const std::filesystem::path& path) const {
-    BinaryWriter w;
-    save(w);
-    w.putChecksum();
-    writeFileAtomically(path, w.bytes());
-  }
+  void save(const std::filesystem::path& path) const { saveWithChecksum(*this, path); }
   //! Reads a file written by save(path).
-  void load(const std::filesystem::path& path) {
-    const std::string bytes = readFile(path);
-    BinaryReader r(bytes, path.string());
-    r.verifyTrailingChecksum();
-    load(r);
-    r.expectEnd();
-  }
+  void load(const std::filesystem::path& path) { loadWithChecksum(*this, path); }
 
  private:
   std::int64_t checkHeld(std::int64_t t) const {

@@ -471,20 +471,9 @@ class Sac {
   }
 
   //! Writes the agent to a file atomically with a trailing CRC-32.
-  void save(const std::filesystem::path& path) const {
-    BinaryWriter w;
-    save(w);
-    w.putChecksum();
-    writeFileAtomically(path, w.bytes());
-  }
+  void save(const std::filesystem::path& path) const { saveWithChecksum(*this, path); }
   //! Reads a file written by save(path).
-  void load(const std::filesystem::path& path) {
-    const std::string bytes = readFile(path);
-    BinaryReader r(bytes, path.string());
-    r.verifyTrailingChecksum();
-    load(r);
-    r.expectEnd();
-  }
+  void load(const std::filesystem::path& path) { loadWithChecksum(*this, path); }
 
  private:
   static std::vector<Eigen::Index> layerSizes(Eigen::Index in, const std::vector<Eigen::Index>& hidden, Eigen::Index out,
