@@ -384,7 +384,11 @@ using SmallModel = RewardModel<SmallNet>;
 
 TaskSet randomTaskSet(int tasks, int perTask, Rng& rng) {
   TaskSet set;
-  for (int t = 0; t < tasks; ++t) set.add("t" + std::to_string(t), randomComparisons(perTask, 3, 3, 1, rng));
+  for (int t = 0; t < tasks; ++t) {
+    std::string name = std::to_string(t);  // "t" + std::string trips GCC 12's -Wrestrict when inlined
+    name.insert(name.begin(), 't');
+    set.add(std::move(name), randomComparisons(perTask, 3, 3, 1, rng));
+  }
   return set;
 }
 
@@ -501,6 +505,63 @@ TEST_CASE("MetaTrainer checkpoints: round trip continues bit-identically", "[met
   std::filesystem::remove_all(dir);
 }
 
+TEST_CASE("Meta checkpoints record their task family; version-1 files still load", "[meta][checkpoint]") {
+  const auto dir = std::filesystem::temp_directory_path() / ("metapref_meta_family_" + std::to_string(Catch::rngSeed()));
+  std::filesystem::create_directories(dir);
+  const auto v2 = dir / "v2.ckpt", v1 = dir / "v1.ckpt";
+  Rng data(Catch::rngSeed() + 13);
+  const TaskSet train = randomTaskSet(3, 12, data);
+  auto a = smallTrainer();
+  Rng r(9);
+  a.initialize(r);
+  a.train(train, TaskSet{}, r);
+  MetaCheckpoint<float> c = a.checkpoint();
+  CHECK(c.taskFamily.empty());
+  c.taskFamily = "cheetah_velocity";
+  saveMetaCheckpoint(v2, c);
+  const MetaCheckpoint<float> back = loadMetaCheckpoint<float>(v2);
+  CHECK(back.taskFamily == "cheetah_velocity");
+  CHECK(back.theta.cwiseEqual(c.theta).all());
+  CHECK(back.rates.cwiseEqual(c.rates).all());
+  CHECK(back.outerSteps == c.outerSteps);
+  CHECK(back.architecture.sizes == c.architecture.sizes);
+  const std::string bytes = readAll(v2);
+  std::uint32_t version = 0;
+  std::memcpy(&version, bytes.data() + 8, 4);
+  CHECK(version == metaCheckpointVersion);
+
+  // The same file in format version 1: no family string (u32 length + bytes after the header).
+  const std::size_t header = 8 + 4 + 8, family = 4 + c.taskFamily.size();
+  std::string old = bytes.substr(0, header) + bytes.substr(header + family);
+  const std::uint32_t one = 1;
+  const std::uint64_t total = old.size();
+  std::memcpy(old.data() + 8, &one, 4);
+  std::memcpy(old.data() + 12, &total, 8);
+  writeAll(v1, withCrc(old));
+  const MetaCheckpoint<float> legacy = loadMetaCheckpoint<float>(v1);
+  CHECK(legacy.taskFamily.empty());
+  CHECK(legacy.theta.cwiseEqual(c.theta).all());
+  CHECK(legacy.rates.cwiseEqual(c.rates).all());
+  CHECK(legacy.optimizer.steps() == c.optimizer.steps());
+  auto b = smallTrainer();
+  b.load(v1);  // the trainer reads either version
+  CHECK(b.parameters().cwiseEqual(a.parameters()).all());
+
+  // The family check: a mismatch throws FormatError naming both; unknown (empty) passes.
+  CHECK_NOTHROW(checkTaskFamily("here", "cheetah_velocity", back.taskFamily));
+  CHECK_NOTHROW(checkTaskFamily("here", "panda_push", legacy.taskFamily));
+  CHECK_THROWS_AS(checkTaskFamily("here", "panda_push", back.taskFamily), FormatError);
+  CHECK_THROWS_WITH(checkTaskFamily("here", "panda_push", back.taskFamily),
+                    "here: other task family, expected panda_push, got cheetah_velocity");
+  // A damaged family string is caught like any other field (length beyond the file).
+  std::string bad = bytes;
+  const std::uint32_t huge = 1u << 30;
+  std::memcpy(bad.data() + header, &huge, 4);
+  writeAll(v1, withCrc(bad));
+  CHECK_THROWS_AS(loadMetaCheckpoint<float>(v1), FormatError);
+  std::filesystem::remove_all(dir);
+}
+
 TEST_CASE("MetaTrainer checkpoints: every corruption throws FormatError and changes nothing", "[meta][checkpoint]") {
   const auto dir = std::filesystem::temp_directory_path() / ("metapref_meta_bad_" + std::to_string(Catch::rngSeed()));
   std::filesystem::create_directories(dir);
@@ -540,9 +601,12 @@ TEST_CASE("MetaTrainer checkpoints: every corruption throws FormatError and chan
   }
   SECTION("other version") {
     std::string v = bytes;
-    const std::uint32_t two = 2;
-    std::memcpy(v.data() + 8, &two, 4);
-    expectRejected(withCrc(v), "unsupported checkpoint format version, expected 1, got 2");
+    const std::uint32_t three = 3;
+    std::memcpy(v.data() + 8, &three, 4);
+    expectRejected(withCrc(v), "unsupported checkpoint format version, expected 1..2, got 3");
+    const std::uint32_t zero = 0;
+    std::memcpy(v.data() + 8, &zero, 4);
+    expectRejected(withCrc(v), "unsupported checkpoint format version, expected 1..2, got 0");
   }
   SECTION("other architecture") {
     auto save = [&](auto trainer) {

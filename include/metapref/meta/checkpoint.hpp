@@ -4,14 +4,16 @@
  *        policy), the architecture and the outer optimiser's state in one versioned binary file.
  *        MIT License.
  *
- * Layout (little-endian), format version 1:
+ * Layout (little-endian), format version 2:
  *   magic "MPMETACK" (8 bytes), u32 version, u64 total file size,
+ *   string task family (the registry name of the tasks it was meta-trained on, may be empty),
  *   string scalar ("float" / "double"), u32 sizeof(scalar),
  *   u32 n, i64 layer sizes[n], string hidden activation, f64 its slope (LeakyReLU, else 0),
  *   string output activation, f64 its slope, i64 ensemble size E, string likelihood,
  *   string learner, string inner-rate policy, u8 positive rates, i32 inner steps K,
  *   i64 outer steps taken, i64 |theta|, theta, i64 |rates|, raw rates, Adam state,
  *   u32 CRC-32 of everything before it.
+ * Version 1 is the same without the task-family string; it is still read (as an empty family).
  * Files are written with writeFileAtomically().  Reading parses the whole file into a
  * temporary MetaCheckpoint; callers commit it only after every check passed.
  */
@@ -23,6 +25,7 @@
 #include <filesystem>
 #include <sstream>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <vector>
 
@@ -36,7 +39,9 @@
 namespace metapref {
 
 //! The current checkpoint format version.
-inline constexpr std::uint32_t metaCheckpointVersion = 1;
+inline constexpr std::uint32_t metaCheckpointVersion = 2;
+//! The oldest format version loadMetaCheckpoint() still reads.
+inline constexpr std::uint32_t metaCheckpointOldestVersion = 1;
 
 namespace detail {
 inline constexpr char metaCheckpointMagic[9] = "MPMETACK";
@@ -151,6 +156,16 @@ inline void checkArchitecture(std::string_view where, const ModelArchitecture& m
 }
 
 /**
+ * Throws FormatError ("other task family, expected <expected>, got <file's>") if a checkpoint
+ * records a task family other than `expected`.  An empty recorded family (a version-1 file, or a
+ * writer that did not set it) is accepted: the caller cannot tell and may check elsewhere.
+ */
+inline void checkTaskFamily(std::string_view where, std::string_view expected, std::string_view recorded) {
+  if (!recorded.empty() && recorded != expected)
+    detail::fail<FormatError>(where, "other task family", std::string(expected), std::string(recorded));
+}
+
+/**
  * Everything a meta-training run keeps.
  * @tparam S the reward model's scalar type.
  */
@@ -158,6 +173,7 @@ template <class S>
 struct MetaCheckpoint {
   using Vector = Eigen::Matrix<S, Eigen::Dynamic, 1>;
   ModelArchitecture architecture;  //!< the reward model
+  std::string taskFamily;          //!< tasks it was meta-trained on (registry name); empty if unknown
   std::string learner;             //!< e.g. "maml_second_order"
   std::string innerLr;             //!< e.g. "per_tensor"
   bool positiveRates = false;      //!< rates stored as log(a)
@@ -179,6 +195,7 @@ void saveMetaCheckpoint(const std::filesystem::path& path, const MetaCheckpoint<
   w.put<std::uint32_t>(metaCheckpointVersion);
   w.put<std::uint64_t>(0);  // total size, patched below
   const auto& a = c.architecture;
+  w.putString(c.taskFamily);
   w.putString(a.scalar);
   w.put<std::uint32_t>(static_cast<std::uint32_t>(sizeof(S)));
   w.put<std::uint32_t>(static_cast<std::uint32_t>(a.sizes.size()));
@@ -226,8 +243,10 @@ MetaCheckpoint<S> loadMetaCheckpoint(const std::filesystem::path& path) {
                               bytes.size());
   std::uint32_t version;
   std::memcpy(&version, bytes.data() + 8, sizeof version);
-  if (version != metaCheckpointVersion)
-    detail::fail<FormatError>(where, "unsupported checkpoint format version", metaCheckpointVersion, version);
+  if (version < metaCheckpointOldestVersion || version > metaCheckpointVersion)
+    detail::fail<FormatError>(where, "unsupported checkpoint format version",
+                              std::to_string(metaCheckpointOldestVersion) + ".." + std::to_string(metaCheckpointVersion),
+                              version);
   std::uint64_t total;
   std::memcpy(&total, bytes.data() + 12, sizeof total);
   if (bytes.size() < total)
@@ -242,6 +261,7 @@ MetaCheckpoint<S> loadMetaCheckpoint(const std::filesystem::path& path) {
   (void)r.get<std::uint64_t>();  // size
   MetaCheckpoint<S> c;
   auto& a = c.architecture;
+  if (version >= 2) c.taskFamily = r.getString(256);
   a.scalar = r.getString(64);
   const auto scalarSize = r.get<std::uint32_t>();
   if (a.scalar != detail::scalarName<S>() || scalarSize != sizeof(S))
