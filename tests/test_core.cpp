@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <cstdint>
@@ -444,6 +445,44 @@ TEST_CASE("parallelFor: per-item outputs reduced in item order are bit-identical
     CHECK(other.first == one.first);
     CHECK(std::memcmp(&other.second, &one.second, sizeof(double)) == 0);
   }
+}
+
+TEST_CASE("parallelFor: forks reuse the same worker threads", "[core][parallel]") {
+  // The pool's workers persist: repeated forks run on one fixed set of threads.
+  std::mutex m;
+  std::set<std::thread::id> ids;
+  long sum = 0;
+  for (int round = 0; round < 2000; ++round) {
+    std::array<long, 2> part{};
+    parallelFor(2, 2, [&](int i) {
+      part[static_cast<std::size_t>(i)] = round + i;
+      if (round % 100 == 0) {
+        std::lock_guard<std::mutex> lock(m);
+        ids.insert(std::this_thread::get_id());
+      }
+    });
+    sum += part[0] + part[1];
+  }
+  CHECK(sum == 2L * (1999L * 2000L / 2) + 2000L);
+  CHECK(ids.size() == 2);  // the caller and one persistent worker
+}
+
+TEST_CASE("parallelFor: nested forks and concurrent callers run every item once", "[core][parallel]") {
+  std::vector<std::atomic<int>> seen(64);
+  for (auto& s : seen) s = 0;
+  auto nested = [&](int base) {
+    parallelFor(4, 2, [&](int i) {
+      parallelFor(4, 2, [&](int j) { seen[static_cast<std::size_t>(base + 4 * i + j)]++; });
+    });
+  };
+  std::thread other([&] {
+    for (int r = 0; r < 50; ++r) nested(32);
+  });
+  for (int r = 0; r < 50; ++r) nested(0);
+  other.join();
+  for (std::size_t k = 0; k < 16; ++k) CHECK(seen[k] == 50);
+  for (std::size_t k = 32; k < 48; ++k) CHECK(seen[k] == 50);
+  for (std::size_t k : {16u, 31u, 48u, 63u}) CHECK(seen[k] == 0);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -2,6 +2,9 @@
 // central finite differences (double), ensembles, initialisers, optimisers, determinism, errors.
 #include <catch2/catch.hpp>
 
+#include <cstring>
+#include <utility>
+
 #include <metapref/nn.hpp>
 
 #include "test_support.hpp"
@@ -242,6 +245,24 @@ TEST_CASE("Sgd and Adam: hand-computed steps", "[nn][optim]") {
   adam.step(p, g2);
   CHECK((p - expected).cwiseAbs().maxCoeff() < 1e-14);
   CHECK(adam.steps() == 2);
+}
+
+TEST_CASE("Adam: a step spread over threads equals the one-thread step bit for bit", "[nn][optim]") {
+  Rng rng(6);
+  const Eigen::VectorXf start = test::randomMatrix(300001, 1, rng).cast<float>();
+  auto run = [&](int threads) {
+    Eigen::VectorXf theta = start;
+    nn::Adam<float> adam({.learningRate = 1e-2});
+    for (int i = 0; i < 3; ++i) adam.step(theta, (theta.array().cos() * 0.5f).matrix().eval(), threads);
+    return std::pair(theta, Eigen::VectorXf(adam.secondMoment()));
+  };
+  const auto one = run(1);
+  CHECK((one.first - start).cwiseAbs().maxCoeff() > 1e-3f);  // the steps moved every block
+  for (int threads : {2, 3, 8}) {
+    const auto other = run(threads);
+    CHECK(std::memcmp(other.first.data(), one.first.data(), sizeof(float) * 300001) == 0);
+    CHECK(std::memcmp(other.second.data(), one.second.data(), sizeof(float) * 300001) == 0);
+  }
 }
 
 TEST_CASE("Adam: saved state gives an identical continuation", "[nn][optim]") {

@@ -5,6 +5,7 @@
 #ifndef METAPREF_NN_OPTIMIZER_HPP
 #define METAPREF_NN_OPTIMIZER_HPP
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <string>
@@ -13,6 +14,7 @@
 
 #include "metapref/core/check.hpp"
 #include "metapref/core/file.hpp"
+#include "metapref/core/parallel.hpp"
 
 namespace metapref::nn {
 
@@ -96,7 +98,14 @@ class Adam {
   }
 
   //! One Adam step on theta with gradient g.
-  void step(Eigen::Ref<Vector> theta, const Eigen::Ref<const Vector>& g) {
+  void step(Eigen::Ref<Vector> theta, const Eigen::Ref<const Vector>& g) { step(theta, g, 1); }
+
+  /**
+   * One Adam step with the element-wise update spread over up to `threads` threads in fixed
+   * contiguous blocks (each element's update does not depend on the split: the result is
+   * bit-identical for any thread count).  Worth it from about 10^5 parameters.
+   */
+  void step(Eigen::Ref<Vector> theta, const Eigen::Ref<const Vector>& g, int threads) {
     constexpr std::string_view where = "metapref::nn::Adam::step()";
     detail::checkSize(where, "size of gradient", theta.size(), g.size());
     if (m_.size() == 0) {
@@ -116,11 +125,23 @@ class Adam {
     const S* gr = g.data();
     S* m = m_.data();
     S* v = v_.data();
-    for (Eigen::Index i = 0; i < n; ++i) {
-      m[i] = b1 * m[i] + (S(1) - b1) * gr[i];
-      v[i] = b2 * v[i] + (S(1) - b2) * gr[i] * gr[i];
-      th[i] -= stepSize * m[i] / (std::sqrt(v[i]) * invSqrtBc2 + eps);
+    auto block = [&](Eigen::Index begin, Eigen::Index end) {
+      for (Eigen::Index i = begin; i < end; ++i) {
+        m[i] = b1 * m[i] + (S(1) - b1) * gr[i];
+        v[i] = b2 * v[i] + (S(1) - b2) * gr[i] * gr[i];
+        th[i] -= stepSize * m[i] / (std::sqrt(v[i]) * invSqrtBc2 + eps);
+      }
+    };
+    constexpr Eigen::Index kMinBlock = 1 << 15;
+    const int blocks = static_cast<int>(std::clamp<Eigen::Index>(n / kMinBlock, 1, std::max(1, threads)));
+    if (blocks == 1) {
+      block(0, n);
+      return;
     }
+    // Block edges on multiples of 64 elements keep every block's vector/scalar split where the
+    // one-block loop has it (so even a compiler's FMA contraction gives the same bits).
+    auto edge = [&](int b) { return b == blocks ? n : (n * b / blocks) / 64 * 64; };
+    parallelFor(blocks, blocks, [&](int b) { block(edge(b), edge(b + 1)); });
   }
 
   //! Appends the state (options, t, moments) to a binary writer.

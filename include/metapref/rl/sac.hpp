@@ -40,6 +40,7 @@
 #ifndef METAPREF_RL_SAC_HPP
 #define METAPREF_RL_SAC_HPP
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
@@ -320,10 +321,10 @@ class Sac {
     st.criticLoss = criticLossAndGradient(batch);
     st.meanQ = static_cast<double>(wsQ_[0].output().col(0).mean());
     st.meanTarget = static_cast<double>(y_.mean());
-    criticOpt_.step(critic_, criticGrad_);
+    criticOpt_.step(critic_, criticGrad_, options_.threads);
     // Actor step against the updated critics.
     st.actorLoss = actorLossAndGradient(batch);
-    actorOpt_.step(actor_, actorGrad_);
+    actorOpt_.step(actor_, actorGrad_, options_.threads);
     // Temperature step: dL_alpha / d log alpha = alpha * mean(-log pi - H-bar).
     const double entropy = -static_cast<double>(logPiCur_.mean());
     st.entropy = entropy;
@@ -340,7 +341,15 @@ class Sac {
   //! theta' <- (1 - tau) theta' + tau theta, for both critics.
   void updateTargets() {
     const S tau = static_cast<S>(options_.tau);
-    target_ = (S(1) - tau) * target_ + tau * critic_;
+    const Eigen::Index n = target_.size();
+    const int blocks = std::max(1, options_.threads);
+    // Element-wise, in blocks with edges on multiples of 64 (as in nn::Adam): same bits for any split.
+    auto edge = [&](int b) { return b == blocks ? n : (n * b / blocks) / 64 * 64; };
+    parallelFor(blocks, blocks, [&](int b) {
+      const Eigen::Index begin = edge(b), end = edge(b + 1);
+      target_.segment(begin, end - begin) = (S(1) - tau) * target_.segment(begin, end - begin) +
+                                            tau * critic_.segment(begin, end - begin);
+    });
   }
 
   /**
