@@ -239,7 +239,7 @@ class FewShotAdapter {
       detail::EpochStats st;
       if (report.fellBackToAdam) {
         st = runner_.run(model_, theta_, labels, options_.minibatch, rng,
-                         [&](Vector& th, const Vector& g) { fallback_.step(th, g); });
+                         [&](Vector& th, const Vector& g) { fallback_.step(th, g, model_.threads()); });
       } else {
         st = runner_.run(model_, theta_, labels, options_.minibatch, rng, [&](Vector& th, const Vector& g) {
           detail::innerStep(policy_, layout_, sgdSteps++, rates_.data(), th.data(), g.data(), th.data());
@@ -344,7 +344,7 @@ class ContinualAdam {
     UpdateReport report;
     while (report.epochs < options_.maxEpochs) {
       const detail::EpochStats st = runner_.run(model_, theta_, labels, options_.minibatch, rng,
-                                                [&](Vector& th, const Vector& g) { adam_.step(th, g); });
+                                                [&](Vector& th, const Vector& g) { adam_.step(th, g, model_.threads()); });
       ++report.epochs;
       report.finalAccuracy = st.accuracy;
       report.finalLoss = st.loss;

@@ -38,6 +38,7 @@
 #include <numeric>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Core>
@@ -177,24 +178,27 @@ struct PoolOptions {
   }
 };
 
-//! Largest ensemble disagreement: std_e P_e (population standard deviation).
-class DisagreementSampler {
+/**
+ * A sampler that scores every candidate pair by a rule on the B x E matrix of the members'
+ * probabilities P_e(second preferred) and keeps the `count` highest scores.  The rule provides
+ * kName (the sampler's name), kClass (its class name, for messages) and a static
+ * scores(P) -> B scores; its other static members are reachable through the sampler.
+ */
+template <class Rule>
+class ScoringSampler : public Rule {
  public:
-  DisagreementSampler() = default;
-  explicit DisagreementSampler(PoolOptions o) : options_(o) { options_.validate("metapref::query::DisagreementSampler"); }
-  std::string name() const { return "disagreement"; }
-  Eigen::Index candidateMultiplier() const { return options_.multiplier; }
-  //! The score of each row of a B x E probability matrix.
-  static Eigen::VectorXd scores(const Eigen::MatrixXd& P) {
-    const Eigen::VectorXd mu = P.rowwise().mean();
-    return ((P.colwise() - mu).array().square().rowwise().sum() / static_cast<double>(P.cols())).sqrt().matrix();
+  ScoringSampler() = default;
+  explicit ScoringSampler(PoolOptions o) : options_(o) {
+    options_.validate(std::string("metapref::query::") + std::string(Rule::kClass));
   }
+  std::string name() const { return std::string(Rule::kName); }
+  Eigen::Index candidateMultiplier() const { return options_.multiplier; }
   template <class Model>
   std::vector<std::size_t> choose(std::span<const Comparison> candidates, Eigen::Index count,
                                   const QueryContext<Model>& ctx) const {
-    constexpr std::string_view where = "metapref::query::DisagreementSampler::choose()";
+    const std::string where = std::string("metapref::query::") + std::string(Rule::kClass) + "::choose()";
     detail::checkCount(where, candidates.size(), count);
-    return detail::topScores(scores(detail::memberProbabilities(candidates, ctx, where)), count);
+    return detail::topScores(Rule::scores(detail::memberProbabilities(candidates, ctx, where)), count);
   }
   template <class S, class Model>
   std::vector<Comparison> select(const rl::ReplayBuffer<S>& buffer, Eigen::Index count, Eigen::Index segmentLength,
@@ -206,13 +210,20 @@ class DisagreementSampler {
   PoolOptions options_;
 };
 
+//! Largest ensemble disagreement: std_e P_e (population standard deviation).
+struct DisagreementRule {
+  static constexpr std::string_view kName = "disagreement", kClass = "DisagreementSampler";
+  //! The score of each row of a B x E probability matrix.
+  static Eigen::VectorXd scores(const Eigen::MatrixXd& P) {
+    const Eigen::VectorXd mu = P.rowwise().mean();
+    return ((P.colwise() - mu).array().square().rowwise().sum() / static_cast<double>(P.cols())).sqrt().matrix();
+  }
+};
+using DisagreementSampler = ScoringSampler<DisagreementRule>;
+
 //! Largest mean member entropy of P_e (B-Pref's entropy sampler).
-class EntropySampler {
- public:
-  EntropySampler() = default;
-  explicit EntropySampler(PoolOptions o) : options_(o) { options_.validate("metapref::query::EntropySampler"); }
-  std::string name() const { return "entropy"; }
-  Eigen::Index candidateMultiplier() const { return options_.multiplier; }
+struct EntropyRule {
+  static constexpr std::string_view kName = "entropy", kClass = "EntropySampler";
   //! Binary entropy in nats, 0 at p = 0 and p = 1.
   static double binaryEntropy(double p) {
     double h = 0.0;
@@ -220,6 +231,7 @@ class EntropySampler {
     if (p < 1.0) h -= (1.0 - p) * std::log1p(-p);
     return h;
   }
+  //! (1/E) sum_e H(P_e) per row.
   static Eigen::VectorXd scores(const Eigen::MatrixXd& P) {
     Eigen::VectorXd s(P.rows());
     for (Eigen::Index b = 0; b < P.rows(); ++b) {
@@ -229,22 +241,8 @@ class EntropySampler {
     }
     return s;
   }
-  template <class Model>
-  std::vector<std::size_t> choose(std::span<const Comparison> candidates, Eigen::Index count,
-                                  const QueryContext<Model>& ctx) const {
-    constexpr std::string_view where = "metapref::query::EntropySampler::choose()";
-    detail::checkCount(where, candidates.size(), count);
-    return detail::topScores(scores(detail::memberProbabilities(candidates, ctx, where)), count);
-  }
-  template <class S, class Model>
-  std::vector<Comparison> select(const rl::ReplayBuffer<S>& buffer, Eigen::Index count, Eigen::Index segmentLength,
-                                 const QueryContext<Model>& ctx, Rng& rng) const {
-    return selectWith(*this, buffer, count, segmentLength, ctx, rng);
-  }
-
- private:
-  PoolOptions options_;
 };
+using EntropySampler = ScoringSampler<EntropyRule>;
 
 /**
  * Greedy k-center on segment states.  With nothing labelled and nothing picked yet, the first
