@@ -33,6 +33,7 @@
 #ifndef METAPREF_NN_MLP_HPP
 #define METAPREF_NN_MLP_HPP
 
+#include <algorithm>
 #include <string>
 #include <utility>
 #include <vector>
@@ -220,15 +221,17 @@ class Mlp {
     const Eigen::Index L = numLayers(), N = X.rows();
     prepare(ws, N);
     for (Eigen::Index l = 0; l < L; ++l) {
+      // Z = 1 b^T, then Z += A W: the product accumulates onto the bias, so C is not zeroed first.
       auto Z = ws.a_[idx(l)].view();
+      fillWithBias(Z.data(), bias(theta, l).data(), N, Z.cols());
       if (l == 0)
-        detail::gemm<false, false>(X, weight(theta, 0), Z, false);
+        detail::gemm<false, false>(X, weight(theta, 0), Z, true);
       else
-        detail::gemm<false, false>(ws.a_[idx(l - 1)].view(), weight(theta, l), Z, false);
+        detail::gemm<false, false>(ws.a_[idx(l - 1)].view(), weight(theta, l), Z, true);
       if (l + 1 < L)
-        addBiasAndActivate(hidden_, Z.data(), bias(theta, l).data(), N, Z.cols());
+        hidden_.apply(Z.data(), Z.size());
       else
-        addBiasAndActivate(output_, Z.data(), bias(theta, l).data(), N, Z.cols());
+        output_.apply(Z.data(), Z.size());
     }
     ws.backwardReady_ = false;
   }
@@ -297,16 +300,17 @@ class Mlp {
     for (Eigen::Index l = 0; l < L; ++l) {
       const auto out = sizes_[idx(l + 1)];
       ws.ra_[idx(l)].reserve(N, out);
+      // R{Z} = 1 (V_b)^T + R{A_prev} W + A_prev V_W, accumulated onto the bias term.
       auto RZ = ws.ra_[idx(l)].view();
+      fillWithBias(RZ.data(), bias(v, l).data(), N, out);
       if (l == 0) {
-        detail::gemm<false, false>(X, weight(v, 0), RZ, false);
+        detail::gemm<false, false>(X, weight(v, 0), RZ, true);
       } else {
-        detail::gemm<false, false>(ws.ra_[idx(l - 1)].view(), weight(theta, l), RZ, false);
+        detail::gemm<false, false>(ws.ra_[idx(l - 1)].view(), weight(theta, l), RZ, true);
         detail::gemm<false, false>(ws.a_[idx(l - 1)].view(), weight(v, l), RZ, true);
       }
       const auto A = ws.a_[idx(l)].view();
       if (curvatureAt(l)) {
-        RZ.rowwise() += bias(v, l).transpose();
         ws.rz_[idx(l)].reserve(N, out);
         ws.rz_[idx(l)].view() = RZ;
         if (l + 1 < L)
@@ -314,9 +318,9 @@ class Mlp {
         else
           output_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
       } else if (l + 1 < L) {
-        addBiasAndMultiplyDerivative(hidden_, A.data(), RZ.data(), bias(v, l).data(), N, out);
+        hidden_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
       } else {
-        addBiasAndMultiplyDerivative(output_, A.data(), RZ.data(), bias(v, l).data(), N, out);
+        output_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
       }
     }
   }
@@ -379,26 +383,9 @@ class Mlp {
   }
 
   static std::size_t idx(Eigen::Index i) { return static_cast<std::size_t>(i); }
-  // z_ij <- f(z_ij + b_j), one column at a time (the column stays in L1 between the two steps).
-  template <class Act>
-  static void addBiasAndActivate(const Act& act, Scalar* z, const Scalar* b, Eigen::Index rows, Eigen::Index cols) {
-    for (Eigen::Index j = 0; j < cols; ++j) {
-      Scalar* col = z + j * rows;
-      const Scalar bj = b[j];
-      for (Eigen::Index i = 0; i < rows; ++i) col[i] += bj;
-      act.apply(col, rows);
-    }
-  }
-  // r_ij <- f'(z_ij) (r_ij + b_j), one column at a time.
-  template <class Act>
-  static void addBiasAndMultiplyDerivative(const Act& act, const Scalar* a, Scalar* r, const Scalar* b,
-                                           Eigen::Index rows, Eigen::Index cols) {
-    for (Eigen::Index j = 0; j < cols; ++j) {
-      Scalar* col = r + j * rows;
-      const Scalar bj = b[j];
-      for (Eigen::Index i = 0; i < rows; ++i) col[i] += bj;
-      act.multiplyDerivative(a + j * rows, col, rows);
-    }
+  // z_ij <- b_j: the bias broadcast over the rows, which the layer's product then accumulates onto.
+  static void fillWithBias(Scalar* z, const Scalar* b, Eigen::Index rows, Eigen::Index cols) {
+    for (Eigen::Index j = 0; j < cols; ++j) std::fill_n(z + j * rows, rows, b[j]);
   }
   // g_ij <- f'(z_ij) g_ij and s_j (+)= sum_i g_ij, one column at a time.
   template <class Act>
