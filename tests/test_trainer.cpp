@@ -1,9 +1,12 @@
 // Tests of Algorithm 1's trainer: session accounting (budget, skips, order of sampling,
-// labelling and updating), the SAC oracle path, metrics and label logs, and resume after a kill.
+// labelling and updating), the SAC oracle path, PEBBLE's pre-exploration, metrics and label logs,
+// resume after a kill, and the refusal of a resume with other arguments.
 #include <catch2/catch.hpp>
 
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 
 #include <metapref/env.hpp>
 #include <metapref/meta.hpp>
@@ -94,10 +97,14 @@ std::filesystem::path freshDir(const std::string& name) {
 using Pebble = ContinualAdam<SmallModel>;
 using Trainer = PreferenceRL<AnyEnvironment, Pebble, query::DisagreementSampler, ScriptedTeacher>;
 
-Trainer makePebble(const std::filesystem::path& dir, std::uint64_t seed = 3) {
+Trainer makePebble(const std::filesystem::path& dir, std::uint64_t seed = 3, std::int64_t preExploration = 0,
+                   std::string method = "") {
   Rng init(seed + 100);
   auto opts = smallRun();
   opts.seed = seed;
+  opts.preExplorationSteps = preExploration;
+  opts.stateEntropy.candidates = 256;
+  opts.method = std::move(method);
   return Trainer(pointMassOn({-0.75, 0.8}), smallSac(),
                  Pebble::fromRandom(smallModel(), init, {.maxEpochs = 20}),
                  query::QuerySchedule<query::DisagreementSampler>(query::DisagreementSampler(query::PoolOptions{})), ScriptedTeacher{},
@@ -109,6 +116,17 @@ std::vector<std::string> readLines(const std::filesystem::path& p) {
   std::vector<std::string> out;
   for (std::string l; std::getline(in, l);) out.push_back(l);
   return out;
+}
+
+// The message of the E thrown by f ("(nothing thrown)" if none; another type escapes to Catch).
+template <class E, class F>
+std::string thrownMessage(F&& f) {
+  try {
+    f();
+  } catch (const E& e) {
+    return e.what();
+  }
+  return "(nothing thrown)";
 }
 
 std::string withoutWallTime(const std::string& csvLine) { return csvLine.substr(0, csvLine.rfind(',')); }
@@ -244,6 +262,30 @@ TEST_CASE("PreferenceRLOptions: bad options throw clear errors", "[trainer][erro
   o = {};
   o.budget = -1;
   CHECK_THROWS_AS(o.validate(), InvalidArgument);
+  // PEBBLE's pre-exploration.
+  o = {};
+  o.preExplorationSteps = -1;
+  CHECK_THAT(thrownMessage<InvalidArgument>([&] { o.validate(); }),
+             Catch::Matchers::Contains("preExplorationSteps, expected >= 0, got -1"));
+  o = smallRun();  // T = 700, W = 100
+  o.preExplorationSteps = 600;  // would end at the last step
+  CHECK_THAT(thrownMessage<InvalidArgument>([&] { o.validate(); }),
+             Catch::Matchers::Contains("preExplorationSteps, expected < totalSteps - warmupSteps"));
+  o.preExplorationSteps = 599;
+  CHECK_NOTHROW(o.validate());
+  o.preExplorationSteps = 150;
+  o.firstSessionAt = 200;  // a session inside the phase
+  CHECK_THAT(thrownMessage<InvalidArgument>([&] { o.validate(); }),
+             Catch::Matchers::Contains("firstSessionAt, expected -1 or >= warmupSteps + preExplorationSteps = 250"));
+  o.firstSessionAt = 250;
+  CHECK_NOTHROW(o.validate());
+  o.stateEntropy.k = 0;
+  CHECK_THAT(thrownMessage<InvalidArgument>([&] { o.validate(); }),
+             Catch::Matchers::Contains("stateEntropy") && Catch::Matchers::Contains("k, expected >= 1, got 0"));
+  o = {};
+  o.method = std::string(300, 'x');
+  CHECK_THAT(thrownMessage<InvalidArgument>([&] { o.validate(); }),
+             Catch::Matchers::Contains("length of `method`, expected <= 256, got 300"));
   Rng init(1);
   // A reward model whose input width does not match the environment's.
   using BadNet = nn::Mlp<float, nn::LeakyReLU, nn::Tanh>;
@@ -252,4 +294,173 @@ TEST_CASE("PreferenceRLOptions: bad options throw clear errors", "[trainer][erro
   CHECK_THROWS_WITH(T(pointMassOn({1.0, 0.0}), smallSac(),
                       ContinualAdam<BadModel>::fromRandom(BadModel(BadNet({5, 4, 1}), 1), init), query::QuerySchedule<query::UniformSampler>{}, ScriptedTeacher{}, smallRun()),
                     Catch::Matchers::Contains("reward model input width (obs + action), expected 6, got 5"));
+}
+
+TEST_CASE("PreferenceRL: PEBBLE's pre-exploration trains on the state-entropy reward, then resets the critic once",
+          "[trainer][pre-exploration]") {
+  std::vector<std::size_t> sizes, counts;
+  std::vector<int> events;
+  std::vector<std::int64_t> sessionSteps;
+  Rng init(1);
+  auto o = smallRun();  // W = 100, T = 700, K = 150, M = 4, budget 10
+  o.preExplorationSteps = 150;  // E = 250
+  o.stateEntropy.candidates = 256;
+  using T = PreferenceRL<AnyEnvironment, RecordingUpdater, query::UniformSampler, RecordingTeacher>;
+  T trainer(pointMassOn({1.0, 0.0}), smallSac(),
+            RecordingUpdater{Pebble::fromRandom(smallModel(), init, {.maxEpochs = 5}), &counts, &events},
+            query::QuerySchedule<query::UniformSampler>{}, RecordingTeacher{&sizes, &events}, o);
+  trainer.onProgress([&](const RunProgress& p) {
+    if (p.event == "session") sessionSteps.push_back(p.envSteps);
+  });
+  const auto batch = static_cast<double>(smallSac().batchSize);
+  // Mid-phase: every update so far drew its rewards from the entropy estimate (batch distances
+  // each), no query was asked and the critic was not reset.
+  trainer.stopAtStep(180);
+  trainer.run();
+  CHECK(trainer.agent().updates() == 80);
+  CHECK(trainer.stateEntropy().statistics().count() == 80 * batch);
+  CHECK(trainer.stateEntropy().statistics().standardDeviation() > 0.0);
+  CHECK(!trainer.preExplorationDone());
+  CHECK(trainer.agent().criticOptimizer().steps() == 80);
+  CHECK(sizes.empty());
+  trainer.stopAtStep(-1);
+  const RunSummary s = trainer.run();
+  // Exactly the 150 updates at steps 101 .. 250 used the intrinsic reward.
+  CHECK(trainer.stateEntropy().statistics().count() == 150 * batch);
+  CHECK(trainer.preExplorationDone());
+  CHECK(trainer.agent().updates() == 600);
+  CHECK(trainer.agent().actorOptimizer().steps() == 600);
+  // One reset, after step 250's update: the critic optimiser counts only the 450 later steps.
+  CHECK(trainer.agent().criticOptimizer().steps() == 450);
+  // The first session comes at the end of the phase; the accounting is unchanged.
+  CHECK(sessionSteps == std::vector<std::int64_t>{250, 400, 550});
+  CHECK(sizes == std::vector<std::size_t>{4, 4, 2});
+  CHECK(events == std::vector<int>{1, 2, 1, 2, 1, 2});
+  CHECK(counts == std::vector<std::size_t>{3, 6, 7});
+  CHECK(s.queriesAsked == 10);
+  CHECK(s.queriesSkipped == 3);
+  CHECK(s.queriesLabelled == 7);
+}
+
+TEST_CASE("PreferenceRL: a run killed during or right after the pre-exploration resumes bit-identically",
+          "[trainer][pre-exploration][resume]") {
+  const auto dirA = freshDir("preA"), dirB = freshDir("preB");
+  std::int64_t stopAt = 0, checkpointAt = 0;
+  SECTION("killed mid-phase") {
+    stopAt = 233;  // checkpoint at 200, inside the phase (steps 101 .. 250)
+    checkpointAt = 200;
+  }
+  SECTION("killed just after the critic reset") {
+    stopAt = 251;  // the checkpoint after the first session at 250 follows the reset
+    checkpointAt = 250;
+  }
+  Trainer a = makePebble(dirA, 3, 150);
+  const RunSummary sa = a.run();
+  {
+    Trainer b = makePebble(dirB, 3, 150);
+    b.stopAtStep(stopAt);
+    CHECK(b.run().stoppedEarly);
+  }
+  Trainer b2 = makePebble(dirB, 3, 150);
+  b2.stopAtStep(checkpointAt);  // returns at once: the loaded state is the checkpoint's
+  b2.run();
+  CHECK(b2.step() == checkpointAt);
+  CHECK(b2.preExplorationDone() == (checkpointAt >= 250));
+  CHECK(b2.stateEntropy().statistics().count() ==
+        static_cast<double>((checkpointAt - 100) * smallSac().batchSize));
+  b2.stopAtStep(-1);
+  const RunSummary sb = b2.run();
+  CHECK(sb.resumed);
+  CHECK(sb.envSteps == sa.envSteps);
+  CHECK(sb.queriesAsked == sa.queriesAsked);
+  CHECK(sb.queriesLabelled == sa.queriesLabelled);
+  CHECK(b2.preExplorationDone());
+  CHECK(b2.stateEntropy().statistics().count() == a.stateEntropy().statistics().count());
+  CHECK(b2.stateEntropy().statistics().mean() == a.stateEntropy().statistics().mean());
+  CHECK(b2.stateEntropy().statistics().variance() == a.stateEntropy().statistics().variance());
+  CHECK(b2.agent().criticOptimizer().steps() == a.agent().criticOptimizer().steps());
+  CHECK((b2.agent().actorParameters().array() == a.agent().actorParameters().array()).all());
+  CHECK((b2.agent().criticParameters().array() == a.agent().criticParameters().array()).all());
+  CHECK((b2.agent().targetParameters().array() == a.agent().targetParameters().array()).all());
+  CHECK((b2.updater()->parameters().array() == a.updater()->parameters().array()).all());
+  const auto la = readLines(dirA / "metrics.csv"), lb = readLines(dirB / "metrics.csv");
+  REQUIRE(la.size() == lb.size());
+  for (std::size_t i = 1; i < la.size(); ++i) CHECK(withoutWallTime(la[i]) == withoutWallTime(lb[i]));
+  CHECK(readLines(dirA / "labels.log") == readLines(dirB / "labels.log"));
+  std::filesystem::remove_all(dirA);
+  std::filesystem::remove_all(dirB);
+}
+
+TEST_CASE("PreferenceRL: a resume with another method, updater, environment or pre-exploration is refused",
+          "[trainer][resume][errors]") {
+  const auto dir = freshDir("identity");
+  {
+    Trainer t = makePebble(dir, 3, 0, "pebble");
+    t.stopAtStep(250);  // checkpoint at 200
+    t.run();
+  }
+  REQUIRE(std::filesystem::exists(dir / "checkpoint.bin"));
+  using Catch::Matchers::Contains;
+  SECTION("method") {
+    Trainer t = makePebble(dir, 3, 0, "init");  // the same updater type from another start
+    CHECK_THAT(thrownMessage<InvalidArgument>([&] { t.run(); }),
+               Contains("holds a run with other arguments: method, expected pebble, got init"));
+  }
+  SECTION("updater kind (the SAC oracle)") {
+    auto o = smallRun();
+    o.method = "pebble";
+    Trainer t(pointMassOn({-0.75, 0.8}), smallSac(), std::nullopt,
+              query::QuerySchedule<query::DisagreementSampler>(query::DisagreementSampler(query::PoolOptions{})),
+              ScriptedTeacher{}, o, dir);
+    CHECK_THAT(thrownMessage<InvalidArgument>([&] { t.run(); }),
+               Contains("updater, expected continual_adam, got none"));
+  }
+  SECTION("pre-exploration") {
+    Trainer t = makePebble(dir, 3, 100, "pebble");
+    CHECK_THAT(thrownMessage<InvalidArgument>([&] { t.run(); }), Contains("preExplorationSteps, expected 0, got 100"));
+  }
+  SECTION("seed") {
+    Trainer t = makePebble(dir, 4, 0, "pebble");
+    CHECK_THAT(thrownMessage<InvalidArgument>([&] { t.run(); }), Contains("seed, expected 3, got 4"));
+  }
+  SECTION("environment and task") {
+    Rng init(103);
+    AnyEnvironment reacher = makeEnvironment("reacher");  // same widths as the point mass
+    Trainer t(reacher, smallSac(), Pebble::fromRandom(smallModel(), init, {.maxEpochs = 20}),
+              query::QuerySchedule<query::DisagreementSampler>(query::DisagreementSampler(query::PoolOptions{})),
+              ScriptedTeacher{}, [] {
+                auto o = smallRun();
+                o.method = "pebble";
+                o.stateEntropy.candidates = 256;
+                return o;
+              }(), dir);
+    CHECK_THAT(thrownMessage<InvalidArgument>([&] { t.run(); }),
+               Contains("environment, expected point_mass, got reacher"));
+    Trainer u(pointMassOn({1.0, 0.0}), smallSac(), Pebble::fromRandom(smallModel(), init, {.maxEpochs = 20}),
+              query::QuerySchedule<query::DisagreementSampler>(query::DisagreementSampler(query::PoolOptions{})),
+              ScriptedTeacher{}, [] {
+                auto o = smallRun();
+                o.method = "pebble";
+                o.stateEntropy.candidates = 256;
+                return o;
+              }(), dir);
+    CHECK_THAT(thrownMessage<InvalidArgument>([&] { u.run(); }), Contains("other arguments: task"));
+  }
+  SECTION("a version-1 checkpoint") {
+    std::string bytes = readFile(dir / "checkpoint.bin");
+    const std::uint32_t v1 = 1;
+    std::memcpy(bytes.data() + 4, &v1, sizeof v1);
+    bytes.resize(bytes.size() - 4);
+    const std::uint32_t crc = detail::crc32(bytes.data(), bytes.size());
+    bytes.append(reinterpret_cast<const char*>(&crc), sizeof crc);
+    writeFileAtomically(dir / "checkpoint.bin", bytes);
+    Trainer t = makePebble(dir, 3, 0, "pebble");
+    CHECK_THAT(thrownMessage<FormatError>([&] { t.run(); }),
+               Contains("format version") && Contains("expected 2, got 1"));
+  }
+  SECTION("the same arguments resume") {
+    Trainer t = makePebble(dir, 3, 0, "pebble");
+    CHECK(t.run().resumed);
+  }
+  std::filesystem::remove_all(dir);
 }

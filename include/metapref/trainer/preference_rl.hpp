@@ -3,16 +3,21 @@
  * @brief Algorithm 1 of the paper: few-shot preference-based RL with a meta-learned reward
  *        model, and its baselines, in one loop.  MIT License.
  *
- * For t = 0 .. T-1:
+ * For t = 0 .. T-1 (W warm-up steps, P pre-exploration steps, E = W + P):
  *   1. act: uniform random actions during the warm-up, the agent's sampled action after it;
  *      step the environment and store (s, a, r, s', terminated, truncated) in the replay buffer;
- *   2. every K steps from the first session on, while the budget lasts and the teacher has not
- *      stopped: a session of M queries - the sampler picks pairs of segments from the agent's
- *      own buffer, the teacher labels them (skipped ones count against the budget and are not
- *      stored), the updater refreshes the reward model on all labels so far, and the learned
- *      reward source takes the new parameters;
- *   3. after the warm-up, one agent update per step on the learned reward (or on the true
- *      reward for the SAC oracle, which has no updater and asks no queries);
+ *   2. every K steps from the first session on (by default at step E), while the budget lasts
+ *      and the teacher has not stopped: a session of M queries - the sampler picks pairs of
+ *      segments from the agent's own buffer, the teacher labels them (skipped ones count
+ *      against the budget and are not stored), the updater refreshes the reward model on all
+ *      labels so far, and the learned reward source takes the new parameters;
+ *   3. after the warm-up, one agent update per step: at steps W+1 .. E on PEBBLE's intrinsic
+ *      state-entropy reward (rl/state_entropy.hpp; optional, P = 0 by default), then on the
+ *      learned reward (or on the true reward for the SAC oracle, which has no updater and asks
+ *      no queries).  At the end of step E, after its update, the critics, their targets and
+ *      the critic optimiser are reset (Sac::resetCritic), so the learned-reward updates from
+ *      step E+1 on start from fresh critics.  This is B-Pref's order at that step (first
+ *      session and reward learning, then the critic reset, then learned-reward updates);
  *   4. every `evalEvery` steps, a deterministic evaluation on the true reward, appended to
  *      metrics.csv; every `checkpointEvery` steps and after every session, a checkpoint.
  *
@@ -24,7 +29,11 @@
  * (both append-only and flushed).  run() on a folder with a checkpoint continues from it with
  * the same random stream, and answers logged after that checkpoint are replayed, not re-asked,
  * so a run killed at any point and restarted loses no labelled query and ends as an
- * uninterrupted run would.
+ * uninterrupted run would (the pre-exploration's running standard deviation and phase are in
+ * the checkpoint).  The checkpoint records the run's identity (environment, task, method,
+ * updater kind, seed and the options that shape the run before totalSteps), and a resume with
+ * other ones is refused with an InvalidArgument naming the first difference; totalSteps,
+ * evalEvery, evalEpisodes and checkpointEvery may change between restarts.
  */
 #ifndef METAPREF_TRAINER_PREFERENCE_RL_HPP
 #define METAPREF_TRAINER_PREFERENCE_RL_HPP
@@ -34,9 +43,11 @@
 #include <deque>
 #include <filesystem>
 #include <functional>
+#include <iomanip>
 #include <optional>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -45,12 +56,14 @@
 #include "metapref/core/file.hpp"
 #include "metapref/core/random.hpp"
 #include "metapref/envs/concepts.hpp"
+#include "metapref/meta/adapter.hpp"
 #include "metapref/meta/concepts.hpp"
 #include "metapref/meta/types.hpp"
 #include "metapref/query/sampler.hpp"
 #include "metapref/rl/replay_buffer.hpp"
 #include "metapref/rl/reward_source.hpp"
 #include "metapref/rl/sac.hpp"
+#include "metapref/rl/state_entropy.hpp"
 #include "metapref/teacher/concepts.hpp"
 #include "metapref/teacher/scripted.hpp"
 #include "metapref/trainer/label_log.hpp"
@@ -61,8 +74,15 @@ namespace metapref {
 //! Hyperparameters of one run of Algorithm 1.
 struct PreferenceRLOptions {
   std::int64_t totalSteps = 250000;     //!< environment steps T
-  std::int64_t warmupSteps = 10000;     //!< uniform random actions, no agent updates
-  std::int64_t firstSessionAt = -1;     //!< step of the first session (-1: the end of the warm-up)
+  std::int64_t warmupSteps = 10000;     //!< W: uniform random actions, no agent updates
+  /**
+   * P: PEBBLE's unsupervised pre-exploration after the warm-up (0: off, the paper's setting):
+   * the agent acts and updates on the state-entropy reward at steps W+1 .. W+P, then its
+   * critics are reset.  Needs W + P < totalSteps.
+   */
+  std::int64_t preExplorationSteps = 0;
+  rl::StateEntropyReward::Options stateEntropy{};  //!< k and subset size of the intrinsic reward
+  std::int64_t firstSessionAt = -1;     //!< step of the first session (-1: W + P; else >= W + P)
   std::int64_t sessionEvery = 20000;    //!< K: steps between sessions
   Eigen::Index perSession = 6;          //!< M: queries per session
   std::int64_t budget = 36;             //!< total queries (skipped ones included)
@@ -75,12 +95,36 @@ struct PreferenceRLOptions {
   rl::RewardMode rewardMode = rl::RewardMode::OnBatch;
   std::int64_t bufferCapacity = 1000000;  //!< replay capacity (>= totalSteps keeps everything)
   std::uint64_t seed = 0;               //!< seeds the run's random stream
+  /**
+   * The method's name, recorded in the checkpoint so that a resume as another method is refused
+   * (e.g. "fewshot", "pebble", "init", "sac": PEBBLE and Init are the same updater type with
+   * other starts); empty: the updater kind alone ("few_shot_adapter", "continual_adam", the
+   * updater's name() or "custom"; "none" for the SAC oracle).  At most 256 characters.
+   */
+  std::string method;
 
   void validate() const {
     constexpr std::string_view where = "metapref::PreferenceRLOptions::validate()";
     if (totalSteps < 1) detail::fail(where, "totalSteps", ">= 1", totalSteps);
     if (warmupSteps < 0) detail::fail(where, "warmupSteps", ">= 0", warmupSteps);
+    if (preExplorationSteps < 0) detail::fail(where, "preExplorationSteps", ">= 0", preExplorationSteps);
+    if (preExplorationSteps > 0 &&
+        (preExplorationSteps >= totalSteps || warmupSteps >= totalSteps - preExplorationSteps))
+      detail::fail(where, "preExplorationSteps",
+                   "< totalSteps - warmupSteps = " + detail::str(totalSteps) + " - " + detail::str(warmupSteps) +
+                       " (the phase and its critic reset end within the run)",
+                   preExplorationSteps);
+    try {
+      stateEntropy.validate();
+    } catch (const InvalidArgument& e) {
+      detail::fail(where, std::string("stateEntropy: ") + e.what());
+    }
     if (firstSessionAt < -1) detail::fail(where, "firstSessionAt", ">= -1", firstSessionAt);
+    if (preExplorationSteps > 0 && firstSessionAt >= 0 && firstSessionAt < warmupSteps + preExplorationSteps)
+      detail::fail(where, "firstSessionAt",
+                   "-1 or >= warmupSteps + preExplorationSteps = " + detail::str(warmupSteps + preExplorationSteps) +
+                       " (feedback starts after the pre-exploration)",
+                   firstSessionAt);
     if (sessionEvery < 1) detail::fail(where, "sessionEvery", ">= 1", sessionEvery);
     if (perSession < 1) detail::fail(where, "perSession", ">= 1", perSession);
     if (budget < 0) detail::fail(where, "budget", ">= 0", budget);
@@ -91,9 +135,12 @@ struct PreferenceRLOptions {
     if (!std::isfinite(rewardScale)) detail::fail(where, "rewardScale", "a finite value", rewardScale);
     if (!std::isfinite(rewardShift)) detail::fail(where, "rewardShift", "a finite value", rewardShift);
     if (bufferCapacity < 1) detail::fail(where, "bufferCapacity", ">= 1", bufferCapacity);
+    if (method.size() > 256) detail::fail(where, "length of `method`", "<= 256", method.size());
   }
+  //! The step E = W + P that ends the pre-exploration (W when there is none).
+  std::int64_t preExplorationEnd() const { return warmupSteps + preExplorationSteps; }
   //! The step of the first session.
-  std::int64_t firstSession() const { return firstSessionAt < 0 ? warmupSteps : firstSessionAt; }
+  std::int64_t firstSession() const { return firstSessionAt < 0 ? preExplorationEnd() : firstSessionAt; }
 };
 
 //! What the progress callback sees (after every evaluation and every session).
@@ -117,6 +164,27 @@ struct RunSummary {
   bool resumed = false;      //!< the run continued from a checkpoint
   bool stoppedEarly = false; //!< run() returned at stopAtStep, before totalSteps
 };
+
+namespace detail {
+//! The updater kind recorded in run checkpoints: the library's updaters by type, others by name().
+template <class U>
+struct UpdaterKind {
+  static std::string of(const U& u) {
+    if constexpr (requires { { u.name() } -> std::convertible_to<std::string>; })
+      return std::string(u.name());
+    else
+      return "custom";
+  }
+};
+template <class M, class L>
+struct UpdaterKind<FewShotAdapter<M, L>> {
+  static std::string of(const FewShotAdapter<M, L>&) { return "few_shot_adapter"; }
+};
+template <class M>
+struct UpdaterKind<ContinualAdam<M>> {
+  static std::string of(const ContinualAdam<M>&) { return "continual_adam"; }
+};
+}  // namespace detail
 
 /**
  * Deterministic evaluation of a policy on the true reward: `episodes` episodes of `env` (already
@@ -191,6 +259,7 @@ class PreferenceRL {
         buffer_(env_.observationDim(), env_.actionDim(), {.capacity = static_cast<Eigen::Index>(options.bufferCapacity)}),
         agent_(env_.observationDim(), env_.actionDim(), agentOptions_, rng_) {
     options_.validate();
+    entropy_ = rl::StateEntropyReward(options_.stateEntropy);
     if (updater_) {
       detail::checkSize("metapref::PreferenceRL::PreferenceRL()", "reward model input width (obs + action)",
                         env_.observationDim() + env_.actionDim(), updater_->model().inputDim());
@@ -214,6 +283,14 @@ class PreferenceRL {
   std::int64_t sessions() const { return sessions_; }
   //! The last reward update's report.
   const UpdateReport& lastUpdate() const { return lastReport_; }
+  //! The pre-exploration's intrinsic reward (its running moments count every distance used).
+  const rl::StateEntropyReward& stateEntropy() const { return entropy_; }
+  //! Whether the pre-exploration has ended with its critic reset (false while P = 0).
+  bool preExplorationDone() const { return criticReset_; }
+  //! The method name recorded in the checkpoint (options().method, or the updater kind).
+  std::string methodName() const { return options_.method.empty() ? updaterKind() : options_.method; }
+  //! The updater kind recorded in the checkpoint ("none" for the SAC oracle).
+  std::string updaterKind() const { return updater_ ? detail::UpdaterKind<Updater>::of(*updater_) : "none"; }
   //! Sets the progress callback (library code prints nothing).
   void onProgress(ProgressCallback cb) { progress_ = std::move(cb); }
   /**
@@ -274,12 +351,19 @@ class PreferenceRL {
         session();
         checkpointDue = true;
       }
-      // 3. agent update.
+      // 3. agent update: intrinsic reward at steps W+1 .. E, then the learned (or true) one.
       if (t_ > options_.warmupSteps && buffer_.size() >= 1) {
-        if (source_)
+        if (t_ <= options_.preExplorationEnd())
+          agent_.update(buffer_, entropy_, rng_);
+        else if (source_)
           agent_.update(buffer_, *source_, rng_);
         else
           agent_.update(buffer_, trueReward_, rng_);
+      }
+      // PEBBLE's critic reset ends the pre-exploration (after step E's update).
+      if (options_.preExplorationSteps > 0 && !criticReset_ && t_ == options_.preExplorationEnd()) {
+        agent_.resetCritic(rng_);
+        criticReset_ = true;
       }
       // 4. evaluation and checkpoints.
       if (t_ % options_.evalEvery == 0 || t_ == options_.totalSteps) {
@@ -408,7 +492,36 @@ class PreferenceRL {
 
   // ---- checkpoint ----
   static constexpr std::uint32_t kMagic = 0x4C52504Du;  // "MPRL"
-  static constexpr std::uint32_t kVersion = 1;
+  // Version 2 added the run's identity and the pre-exploration state; version 1 files are refused.
+  static constexpr std::uint32_t kVersion = 2;
+
+  //! What a resumed run must share with the run that wrote the checkpoint, as (name, value).
+  std::vector<std::pair<std::string, std::string>> identity() const {
+    auto num = [](const auto& v) {
+      std::ostringstream os;
+      os << std::setprecision(17) << v;
+      return os.str();
+    };
+    const Options& o = options_;
+    return {{"environment", std::string(env_.name())},
+            {"method", methodName()},
+            {"updater", updaterKind()},
+            {"seed", num(o.seed)},
+            {"warmupSteps", num(o.warmupSteps)},
+            {"preExplorationSteps", num(o.preExplorationSteps)},
+            {"stateEntropy.k", num(o.stateEntropy.k)},
+            {"stateEntropy.candidates", num(o.stateEntropy.candidates)},
+            {"stateEntropy.minStd", num(o.stateEntropy.minStd)},
+            {"firstSession", num(o.firstSession())},
+            {"sessionEvery", num(o.sessionEvery)},
+            {"perSession", num(o.perSession)},
+            {"budget", num(o.budget)},
+            {"segmentLength", num(o.segmentLength)},
+            {"rewardScale", num(o.rewardScale)},
+            {"rewardShift", num(o.rewardShift)},
+            {"rewardMode", o.rewardMode == rl::RewardMode::OnBatch ? "on_batch" : "relabel"},
+            {"bufferCapacity", num(o.bufferCapacity)}};
+  }
 
   static void writeSegment(BinaryWriter& w, const Segment& s) {
     w.put<std::int64_t>(s.observations.rows());
@@ -454,7 +567,12 @@ class PreferenceRL {
     BinaryWriter w;
     w.put(kMagic);
     w.put(kVersion);
-    w.putString(env_.name());
+    const auto id = identity();
+    w.put<std::uint32_t>(static_cast<std::uint32_t>(id.size()));
+    for (const auto& [key, value] : id) {
+      w.putString(key);
+      w.putString(value);
+    }
     env_.task().write(w);
     w.put<std::int64_t>(t_);
     w.put<std::int64_t>(asked_);
@@ -496,6 +614,8 @@ class PreferenceRL {
       w.put<std::int64_t>(p.size());
       w.putArray(p.data(), static_cast<std::size_t>(p.size()));
     }
+    w.put<std::uint8_t>(criticReset_ ? 1 : 0);
+    entropy_.save(w);
     w.putChecksum();
     writeFileAtomically(checkpointPath(), w.bytes());
   }
@@ -507,11 +627,31 @@ class PreferenceRL {
     if (r.get<std::uint32_t>() != kMagic)
       detail::fail<FormatError>(r.where(), "magic", "a metapref run checkpoint", "another file");
     const auto version = r.get<std::uint32_t>();
-    if (version != kVersion) detail::fail<FormatError>(r.where(), "format version", kVersion, version);
-    const std::string env = r.getString();
-    if (env != env_.name()) detail::fail<FormatError>(r.where(), "environment", env_.name(), env);
+    if (version != kVersion)
+      detail::fail<FormatError>(r.where(),
+                                "format version (version 1 is an older metapref's; resume it with that version or "
+                                "start a new run folder)",
+                                kVersion, version);
+    // The run's identity: expected = the checkpoint's value, got = this trainer's.
+    const std::string where = "metapref::PreferenceRL::run()";
+    const std::string other = "`" + checkpointPath().string() + "` holds a run with other arguments: ";
+    const auto ours = identity();
+    const auto n = r.get<std::uint32_t>();
+    if (n > 1024) detail::fail<FormatError>(r.where(), "identity entries", "<= 1024", n);
+    std::vector<std::pair<std::string, std::string>> theirs;
+    for (std::uint32_t i = 0; i < n; ++i) {
+      std::string key = r.getString(256);
+      std::string value = r.getString(4096);
+      theirs.emplace_back(std::move(key), std::move(value));
+    }
+    for (const auto& [key, value] : ours) {
+      std::string stored = "(absent)";
+      for (const auto& [k, v] : theirs)
+        if (k == key) stored = v;
+      if (stored != value) detail::fail(where, other + key, stored, value);
+    }
     const Task task = Task::read(r);
-    if (!(task == env_.task())) detail::fail<FormatError>(r.where(), "task", env_.task(), task);
+    if (!(task == env_.task())) detail::fail(where, other + "task", task, env_.task());
     t_ = r.get<std::int64_t>();
     asked_ = r.get<std::int64_t>();
     labelledCount_ = r.get<std::int64_t>();
@@ -562,6 +702,8 @@ class PreferenceRL {
       r.getArray(p.data(), static_cast<std::size_t>(n));
       source_->setParameters(p);
     }
+    criticReset_ = r.get<std::uint8_t>() != 0;
+    entropy_.load(r);
     r.expectEnd();
     started_ = true;
   }
@@ -579,6 +721,7 @@ class PreferenceRL {
   Agent agent_;
   std::optional<rl::LearnedReward<Model>> source_;
   rl::TrueReward trueReward_;
+  rl::StateEntropyReward entropy_;
   MetricsLog metrics_;
   LabelLog labelLog_;
   ProgressCallback progress_;
@@ -587,6 +730,7 @@ class PreferenceRL {
   bool started_ = false;
   std::int64_t t_ = 0, asked_ = 0, labelledCount_ = 0, skipped_ = 0, decisive_ = 0, agree_ = 0, sessions_ = 0;
   bool stopped_ = false;
+  bool criticReset_ = false;  // the pre-exploration ended with its critic reset
   double wall_ = 0.0, episodeReturn_ = 0.0;
   std::deque<double> recentReturns_;
   std::vector<Comparison> labelled_;
