@@ -252,7 +252,10 @@ class Sac {
     detail::checkSize("metapref::rl::Sac::sample()", "rows of `noise`", observations.rows(), noise.rows());
     detail::checkSize("metapref::rl::Sac::sample()", "columns of `noise`", actDim_, noise.cols());
     typename Net::Workspace ws;
-    Matrix sd, dls;
+    const Eigen::Index n = observations.rows();
+    Matrix sd(n, actDim_), dls(n, actDim_);
+    actions.resize(n, actDim_);
+    logPi.resize(n);
     sampleActions(actor_.data(), observations, noise, ws, actions, logPi, sd, dls);
   }
 
@@ -308,13 +311,13 @@ class Sac {
       for (Eigen::Index i = 0; i < n; ++i) noiseCur_(i, j) = static_cast<S>(normal(rng));
     SacStats st;
     st.alpha = alpha();
-    // Stage 1: the two policy samples are independent work items.
-    parallelFor(2, options_.threads, [&](int item) {
-      if (item == 0)
-        sampleActions(actor_.data(), batch.nextObservations, noiseNext_, wsActorNext_, aNext_, logPiNext_, sdNext_,
-                      dlsNext_);
+    // Stage 1: the two policy samples, each in two row halves, are four independent work items.
+    const int halves = rowHalves(n);
+    parallelFor(2 * halves, options_.threads, [&](int item) {
+      if (item < halves)
+        sampleNextHalf(batch, item, halves);
       else
-        sampleActions(actor_.data(), batch.observations, noiseCur_, wsActorCur_, aCur_, logPiCur_, sdCur_, dlsCur_);
+        sampleCurrentHalf(batch, item - halves, halves);
     });
     // Critic step.
     computeTargets(batch);
@@ -361,7 +364,8 @@ class Sac {
     checkNoise("metapref::rl::Sac::criticLoss()", batch, nextNoise);
     reserve(batch.size());
     noiseNext_ = nextNoise;
-    sampleActions(actor_.data(), batch.nextObservations, noiseNext_, wsActorNext_, aNext_, logPiNext_, sdNext_, dlsNext_);
+    const int halves = rowHalves(batch.size());
+    for (int h = 0; h < halves; ++h) sampleNextHalf(batch, h, halves);
     computeTargets(batch);
     const double L = criticLossAndGradient(batch);
     if (grad) *grad = criticGrad_;
@@ -377,7 +381,8 @@ class Sac {
     checkNoise("metapref::rl::Sac::actorLoss()", batch, noise);
     reserve(batch.size());
     noiseCur_ = noise;
-    sampleActions(actor_.data(), batch.observations, noiseCur_, wsActorCur_, aCur_, logPiCur_, sdCur_, dlsCur_);
+    const int halves = rowHalves(batch.size());
+    for (int h = 0; h < halves; ++h) sampleCurrentHalf(batch, h, halves);
     const double L = actorLossAndGradient(batch);
     if (grad) *grad = actorGrad_;
     return L;
@@ -514,14 +519,11 @@ class Sac {
    * dlogsigma/dx = (h - l)/2 (1 - tanh(x)^2) for the backward pass.
    */
   void sampleActions(const S* theta, const Eigen::Ref<const Matrix>& X, const Eigen::Ref<const Matrix>& noise,
-                     typename Net::Workspace& ws, Matrix& a, Vector& logPi, Matrix& sd, Matrix& dls) const {
+                     typename Net::Workspace& ws, Eigen::Ref<Matrix> a, Eigen::Ref<Vector> logPi, Eigen::Ref<Matrix> sd,
+                     Eigen::Ref<Matrix> dls) const {
     const Eigen::Index n = X.rows(), A = actDim_;
     actorNet_.forwardUnchecked(theta, X, ws);
     const auto Y = ws.output();
-    if (a.rows() != n || a.cols() != A) a.resize(n, A);
-    if (sd.rows() != n || sd.cols() != A) sd.resize(n, A);
-    if (dls.rows() != n || dls.cols() != A) dls.resize(n, A);
-    if (logPi.size() != n) logPi.resize(n);
     const S lo = static_cast<S>(options_.logStdMin), hi = static_cast<S>(options_.logStdMax);
     const S halfRange = S(0.5) * (hi - lo);
     const S halfLog2Pi = static_cast<S>(0.5 * std::log(2.0 * std::numbers::pi));
@@ -611,8 +613,36 @@ class Sac {
         actorG_(i, j) = dLdu;
         actorG_(i, A + j) = (dLdu * sdCur_(i, j) * noiseCur_(i, j) - al * invN) * dlsCur_(i, j);
       }
-    actorNet_.backwardUnchecked(actor_.data(), batch.observations, actorG_, actorGrad_.data(), wsActorCur_);
+    // The actor's backward pass in the row halves of its forward pass, summed in half order.
+    const int halves = rowHalves(n);
+    parallelFor(halves, options_.threads, [&](int h) {
+      const Eigen::Index r0 = halfStart(n, h, halves), rows = halfStart(n, h + 1, halves) - r0;
+      actorNet_.backwardUnchecked(actor_.data(), batch.observations.middleRows(r0, rows), actorG_.middleRows(r0, rows),
+                                  actorHalfGrad_[static_cast<std::size_t>(h)].data(),
+                                  wsActorCur_[static_cast<std::size_t>(h)]);
+    });
+    if (halves == 1)
+      actorGrad_ = actorHalfGrad_[0];
+    else
+      actorGrad_.noalias() = actorHalfGrad_[0] + actorHalfGrad_[1];
     return L;
+  }
+
+  // The actor runs on a batch in two row halves (one for a single row): the split depends on the
+  // batch size only, so the sums over the halves are the same for any thread count.
+  static int rowHalves(Eigen::Index n) { return n >= 2 ? 2 : 1; }
+  static Eigen::Index halfStart(Eigen::Index n, int h, int halves) { return n * h / halves; }
+  void sampleNextHalf(const Batch& batch, int h, int halves) {
+    const Eigen::Index n = batch.size(), r0 = halfStart(n, h, halves), rows = halfStart(n, h + 1, halves) - r0;
+    sampleActions(actor_.data(), batch.nextObservations.middleRows(r0, rows), noiseNext_.middleRows(r0, rows),
+                  wsActorNext_[static_cast<std::size_t>(h)], aNext_.middleRows(r0, rows), logPiNext_.segment(r0, rows),
+                  sdNext_.middleRows(r0, rows), dlsNext_.middleRows(r0, rows));
+  }
+  void sampleCurrentHalf(const Batch& batch, int h, int halves) {
+    const Eigen::Index n = batch.size(), r0 = halfStart(n, h, halves), rows = halfStart(n, h + 1, halves) - r0;
+    sampleActions(actor_.data(), batch.observations.middleRows(r0, rows), noiseCur_.middleRows(r0, rows),
+                  wsActorCur_[static_cast<std::size_t>(h)], aCur_.middleRows(r0, rows), logPiCur_.segment(r0, rows),
+                  sdCur_.middleRows(r0, rows), dlsCur_.middleRows(r0, rows));
   }
 
   // Sizes every batch buffer for n rows (once per batch size).
@@ -631,6 +661,10 @@ class Sac {
     criticGrad_.resize(critic_.size());
     scratchGrad_.resize(critic_.size());
     actorGrad_.resize(actor_.size());
+    for (auto& g : actorHalfGrad_) g.resize(actor_.size());
+    for (Matrix* m : {&aNext_, &aCur_, &sdNext_, &sdCur_, &dlsNext_, &dlsCur_}) m->resize(n, A);
+    logPiNext_.resize(n);
+    logPiCur_.resize(n);
     alphaGrad_.resize(1);
   }
 
@@ -643,6 +677,10 @@ class Sac {
     if (actObs_.cols() != obsDim_) {
       actObs_.resize(1, obsDim_);
       actNoise_.resize(1, actDim_);
+      actA_.resize(1, actDim_);
+      actStd_.resize(1, actDim_);
+      actDLogStd_.resize(1, actDim_);
+      actLogPi_.resize(1);
     }
     for (Eigen::Index j = 0; j < obsDim_; ++j) actObs_(0, j) = static_cast<S>(observation(j));
   }
@@ -682,8 +720,9 @@ class Sac {
   Matrix xNext_, xCur_, xPi_, actorG_;
   std::array<Matrix, 2> gQ_, gQPi_;
   Vector criticGrad_, scratchGrad_, actorGrad_, alphaGrad_;
+  std::array<Vector, 2> actorHalfGrad_;
   std::array<double, 2> partLoss_{};
-  typename Net::Workspace wsActorNext_, wsActorCur_;
+  std::array<typename Net::Workspace, 2> wsActorNext_, wsActorCur_;  // per row half
   std::array<typename Net::Workspace, 2> wsQT_, wsQ_, wsQPi_;
   // Single-observation acting.
   Matrix actObs_, actNoise_, actA_, actStd_, actDLogStd_;
