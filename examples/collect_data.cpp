@@ -2,16 +2,25 @@
  * @file examples/collect_data.cpp
  * @brief Collects a task family's offline transitions and artificial comparisons.  MIT License.
  *
- *   collect_data --env point_mass|point_mass_barrier|reacher --out DIR [--seed N]
+ *   collect_data --env NAME --out DIR [--seed N] [--data behaviour|sac]
  *                [--steps-per-task N] [--comparisons-per-task N] [--segment-length K]
- *                [--mix UNIFORM,SCRIPTED,CROSS] [--noise SIGMA] [--discount GAMMA]
- *                [--teacher oracle|mistake|noisy|skip|myopic|equal] [--threads N]
+ *                [--mix UNIFORM,SCRIPTED,CROSS] [--noise SIGMA] [--sac-warmup N]
+ *                [--sac-hidden H1,...] [--sac-batch-size B] [--episode-steps N]
+ *                [--discount GAMMA] [--teacher oracle|mistake|noisy|skip|myopic|equal] [--threads N]
+ *
+ * The data of every task of the family (training, validation, evaluation): behaviour-policy
+ * rollouts (--data behaviour, weighed by --mix) or the replay data of one SAC agent per task on
+ * its true reward (--data sac, the cheetah's pre-training data).  The data source, the steps
+ * and comparisons per task, the segment length, the mix and the noise default to the family's
+ * FamilyDefaults (envs/any_environment.hpp, the paper's settings; --help lists them); a flag
+ * overrides them.
  *
  * Writes DIR/dataset.mpds (TransitionDataset), DIR/comparisons.mpcmp (ComparisonSet, indexing
  * the dataset) and DIR/manifest.json (env, tasks with their roles, counts, options, checksum),
  * then prints one line per file.  Bad arguments print one line and exit with code 2; run-time
  * failures (I/O) exit with code 1.
  */
+#include <algorithm>
 #include <cstdint>
 #include <exception>
 #include <filesystem>
@@ -24,24 +33,66 @@
 #include <nlohmann/json.hpp>
 
 #include <metapref/data.hpp>
+#include <metapref/data/sac_data.hpp>
 #include <metapref/env.hpp>
 #include <metapref/teacher.hpp>
 
 namespace {
 
+// Fields marked (family) take their default from the family's FamilyDefaults unless given.
 struct Args {
   std::string env;
   std::filesystem::path out;
   std::uint64_t seed = 0;
-  std::int64_t stepsPerTask = 25000;
-  std::int64_t comparisonsPerTask = 4000;
-  int segmentLength = 10;
-  std::vector<double> mix{1.0, 0.0, 0.0};
-  double noise = 0.3;
+  std::string data;                     // (family) behaviour | sac
+  std::int64_t stepsPerTask = 0;        // (family)
+  std::int64_t comparisonsPerTask = 0;  // (family)
+  int segmentLength = 0;                // (family)
+  std::vector<double> mix;              // (family)
+  double noise = 0.0;                   // (family)
+  std::int64_t sacWarmup = 0;           // (family)
+  std::vector<Eigen::Index> sacHidden;  // (family)
+  Eigen::Index sacBatchSize = 512;
+  int episodeSteps = 0;
   double discount = 0.99;
   std::string teacher = "scripted";
   int threads = 1;
 };
+
+void applyFamilyDefaults(Args& a, const CLI::App& app, const metapref::FamilyDefaults& d) {
+  auto unset = [&](const char* flag) { return app.count(flag) == 0; };
+  if (unset("--data")) a.data = d.data == metapref::OfflineData::SacReplay ? "sac" : "behaviour";
+  if (unset("--steps-per-task")) a.stepsPerTask = d.stepsPerTask;
+  if (unset("--comparisons-per-task")) a.comparisonsPerTask = d.comparisonsPerTask;
+  if (unset("--segment-length")) a.segmentLength = d.segmentLength;
+  if (unset("--mix")) a.mix = {d.uniformWeight, d.scriptedWeight, d.crossTaskWeight};
+  if (unset("--noise")) a.noise = d.actionNoise;
+  if (unset("--sac-warmup")) a.sacWarmup = d.sacWarmupSteps;
+  if (unset("--sac-hidden")) a.sacHidden = d.sacHidden;
+}
+
+//! "default per --env: 10 (point_mass, reacher); 25 (...)" for --help.
+template <class F>
+std::string perFamily(F value) {
+  const metapref::EnvironmentRegistry r = metapref::EnvironmentRegistry::builtin();
+  std::vector<std::pair<std::string, std::string>> groups;  // value, names
+  for (const std::string& n : r.names()) {
+    const std::string v = value(r.defaults(n));
+    auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& g) { return g.first == v; });
+    if (it == groups.end()) groups.emplace_back(v, n);
+    else it->second += ", " + n;
+  }
+  std::string s = "default per --env: ";
+  for (std::size_t i = 0; i < groups.size(); ++i)
+    s += (i ? "; " : "") + groups[i].first + " (" + groups[i].second + ")";
+  return s;
+}
+
+std::string num(double v) {
+  std::ostringstream os;
+  os << v;
+  return os.str();
+}
 
 std::string humanBytes(std::uintmax_t n) {
   std::ostringstream os;
@@ -62,7 +113,8 @@ std::vector<metapref::Comparison> label(const metapref::TransitionDataset& ds, s
 int run(const Args& a) {
   using namespace metapref;
   const EnvironmentRegistry registry = EnvironmentRegistry::builtin();
-  const AnyEnvironment env = registry.make(a.env);
+  const AnyEnvironment env = registry.make(a.env, {.maxEpisodeSteps = a.episodeSteps});
+  const bool sac = a.data == "sac";
   const TaskFamily family = registry.family(a.env);
   const std::vector<Task> tasks = family.all();
 
@@ -74,13 +126,23 @@ int run(const Args& a) {
   co.actionNoise = a.noise;
   co.threads = a.threads;
   co.validate();
+  if (!sac && (a.mix[1] > 0 || a.mix[2] > 0) && !env.hasScriptedAction())
+    detail::fail("--mix", a.env + " has no scripted expert; scripted and cross-task weights",
+                 "0,0 (or --data sac)", num(a.mix[1]) + "," + num(a.mix[2]));
+  SacDataOptions so;
+  so.stepsPerTask = a.stepsPerTask;
+  so.warmupSteps = a.sacWarmup;
+  so.sac.hidden = a.sacHidden;
+  so.sac.batchSize = a.sacBatchSize;
+  so.threads = a.threads;
+  so.validate();
   ComparisonOptions cmp;
   cmp.perTask = a.comparisonsPerTask;
   cmp.segmentLength = a.segmentLength;
   cmp.validate();
 
   Rng rng(a.seed);
-  const TransitionDataset ds = collectDataset(env, tasks, co, rng);
+  const TransitionDataset ds = sac ? collectSacDataset(env, tasks, so, rng) : collectDataset(env, tasks, co, rng);
 
   std::vector<std::vector<Comparison>> comparisons;
   if (a.teacher == "scripted") {
@@ -113,8 +175,15 @@ int run(const Args& a) {
                   {"format", "metapref TransitionDataset v1"},
                   {"crc32", set.datasetChecksum},
                   {"steps_per_task", a.stepsPerTask},
-                  {"behaviour_mix", {{"uniform", a.mix[0]}, {"scripted", a.mix[1]}, {"cross_task", a.mix[2]}}},
-                  {"action_noise", a.noise}};
+                  {"episode_steps", env.maxEpisodeSteps()},
+                  {"source", sac ? "sac_replay" : "behaviour"}};
+  if (sac) {
+    m["dataset"]["sac_warmup"] = a.sacWarmup;
+    m["dataset"]["sac_hidden"] = a.sacHidden;
+  } else {
+    m["dataset"]["behaviour_mix"] = {{"uniform", a.mix[0]}, {"scripted", a.mix[1]}, {"cross_task", a.mix[2]}};
+    m["dataset"]["action_noise"] = a.noise;
+  }
   m["comparisons"] = {{"file", "comparisons.mpcmp"},
                       {"format", "metapref ComparisonSet v1"},
                       {"per_task", a.comparisonsPerTask},
@@ -164,16 +233,50 @@ int main(int argc, char** argv) {
   app.add_option("--env", a.env, "environment")->required()->check(CLI::IsMember(envs));
   app.add_option("--out", a.out, "output folder (created)")->required();
   app.add_option("--seed", a.seed, "random seed")->capture_default_str();
-  app.add_option("--steps-per-task", a.stepsPerTask, "transitions per task")
-      ->capture_default_str()->check(CLI::Range(std::int64_t{1}, std::int64_t{1} << 32));
-  app.add_option("--comparisons-per-task", a.comparisonsPerTask, "labelled pairs per task")
-      ->capture_default_str()->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 32));
-  app.add_option("--segment-length", a.segmentLength, "steps per segment")
-      ->capture_default_str()->check(CLI::Range(1, 100000));
-  app.add_option("--mix", a.mix, "behaviour weights uniform,scripted,cross-task")
-      ->delimiter(',')->expected(3)->capture_default_str()->check(CLI::Range(0.0, 1e6));
-  app.add_option("--noise", a.noise, "Gaussian action noise of scripted/cross-task episodes")
-      ->capture_default_str()->check(CLI::Range(0.0, 1e6));
+  using metapref::FamilyDefaults;
+  app.add_option("--data", a.data,
+                 "behaviour (policy rollouts, --mix) or sac (SAC replay per task); " +
+                     perFamily([](const FamilyDefaults& d) {
+                       return std::string(d.data == metapref::OfflineData::SacReplay ? "sac" : "behaviour");
+                     }))
+      ->check(CLI::IsMember({"behaviour", "sac"}));
+  app.add_option("--steps-per-task", a.stepsPerTask,
+                 "transitions per task; " + perFamily([](const FamilyDefaults& d) { return num(double(d.stepsPerTask)); }))
+      ->check(CLI::Range(std::int64_t{1}, std::int64_t{1} << 32));
+  app.add_option("--comparisons-per-task", a.comparisonsPerTask,
+                 "labelled pairs per task; " +
+                     perFamily([](const FamilyDefaults& d) { return num(double(d.comparisonsPerTask)); }))
+      ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 32));
+  app.add_option("--segment-length", a.segmentLength,
+                 "steps per segment; " + perFamily([](const FamilyDefaults& d) { return num(d.segmentLength); }))
+      ->check(CLI::Range(1, 100000));
+  app.add_option("--mix", a.mix,
+                 "behaviour weights uniform,scripted,cross-task; " + perFamily([](const FamilyDefaults& d) {
+                   return num(d.uniformWeight) + "," + num(d.scriptedWeight) + "," + num(d.crossTaskWeight);
+                 }))
+      ->delimiter(',')->expected(3)->check(CLI::Range(0.0, 1e6));
+  app.add_option("--noise", a.noise,
+                 "Gaussian action noise of scripted/cross-task episodes; " +
+                     perFamily([](const FamilyDefaults& d) { return num(d.actionNoise); }))
+      ->check(CLI::Range(0.0, 1e6));
+  app.add_option("--sac-warmup", a.sacWarmup,
+                 "--data sac: random steps before each agent learns; " +
+                     perFamily([](const FamilyDefaults& d) { return num(double(d.sacWarmupSteps)); }))
+      ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 32));
+  app.add_option("--sac-hidden", a.sacHidden,
+                 "--data sac: the agents' hidden widths; " + perFamily([](const FamilyDefaults& d) {
+                   std::string t;
+                   for (auto h : d.sacHidden) {
+                     if (!t.empty()) t += ',';
+                     t += std::to_string(h);
+                   }
+                   return t;
+                 }))
+      ->delimiter(',')->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
+  app.add_option("--sac-batch-size", a.sacBatchSize, "--data sac: the agents' batch size")
+      ->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 24));
+  app.add_option("--episode-steps", a.episodeSteps, "episode time limit (0: the env's own)")
+      ->capture_default_str()->check(CLI::Range(0, 1 << 30));
   app.add_option("--discount", a.discount, "scripted teacher's discount (1 = B-Pref)")
       ->capture_default_str()->check(CLI::Range(0.0, 1.0));
   app.add_option("--teacher", a.teacher, "scripted (the authors' oracle) or a B-Pref preset")
@@ -182,6 +285,7 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::Range(1, 256));
   try {
     app.parse(argc, argv);
+    applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env));
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {

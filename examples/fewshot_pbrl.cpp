@@ -12,13 +12,32 @@
  * `pebble` trains a randomly initialised reward model with continual Adam; `init` does the same
  * from the meta-learned start; `sac` trains on the true reward and asks no queries.
  *
- * Defaults are the paper's human-budget point-mass setting: 6 queries per session every 20000
- * steps, a budget of 36, 250000 steps, the first session at the end of the 10000-step random
+ * Defaults.  What depends on the task family comes from its FamilyDefaults in the registry
+ * (envs/any_environment.hpp: the paper's tables and the authors' configs) unless the flag is
+ * given: the feedback schedule (--queries, --per-session, --session-every; e.g. the human
+ * point-mass budget of 36 queries, 6 every 20000 steps, and 200 / 8 every 5000 for Panda
+ * reach), --steps, --segment-length (10 for point mass and reacher, 25 for cheetah and Panda),
+ * --sac-hidden (2 x 256 for point mass and reacher, 3 x 256 for cheetah and Panda), the
+ * evaluation cadence and the reward scale and shift (2, -2 for point mass and reacher; 1, -1
+ * for Panda and cheetah).  The episode length is the environment's own (--episode-steps
+ * overrides it).  The rest is common: the first session at the end of the 10000-step random
  * warm-up, disagreement sampling (the first session uniform), the authors' oracle (scripted,
- * 0.99-discounted returns), SAC 2 x 256 with batch 512, the learned reward scaled by 2 and
- * shifted by -2 on every sampled batch, an evaluation of 10 deterministic episodes every 8000
- * steps, and the paper's reward model (3 x 256, E = 3: --reward-hidden must match the model
- * stored in --pretrained).  `--help` lists every flag with its default.
+ * 0.99-discounted returns), SAC batch 512, the learned reward applied on every sampled batch,
+ * and the paper's reward model (3 x 256, E = 3: --reward-hidden must match the model stored in
+ * --pretrained).  `--help` lists every flag with its default (per family where it depends on
+ * it).
+ *
+ * Goals (--goal, default: the family's evaluation task) are checked before any work: their
+ * arity (2 numbers for point_mass, point_mass_barrier, reacher and panda_push, 1 for
+ * cheetah_velocity, 3 for panda_reach) and their documented range: point mass [-1, 1]^2,
+ * barrier gx in [-1, 1] and gy in (0, 1], reacher theta in [0, 2 pi] and 0.2 rho in
+ * [0.05, 0.2], cheetah target velocity in [0.25, 2.75] m/s (the family's span), reach inside
+ * the authors' goal box [0.1, -0.4, 0.12] .. [1.0, 0.4, 1.0], push inside the region of the
+ * authors' 16 goals, x in [0.25, 0.65] and y in [-0.35, 0.35].
+ *
+ * The checkpoint (--pretrained) records the task family it was meta-trained on; one of
+ * another family is refused.  (A format-version-1 checkpoint has no family; then the sidecar
+ * FILE.json that pretrain writes is checked if it is there.)
  *
  * The run folder (--out) holds run.json (the run's arguments, written at the start),
  * metrics.csv (one row per evaluation, appended), labels.log, checkpoint.bin and, at the end,
@@ -36,6 +55,7 @@
  */
 #include <unistd.h>
 
+#include <algorithm>
 #include <charconv>
 #include <chrono>
 #include <cmath>
@@ -70,16 +90,17 @@ using Model = metapref::RewardModel<>;
 using FewShot = metapref::FewShotAdapter<Model>;
 using Continual = metapref::ContinualAdam<Model>;
 
+// Fields marked (family) take their default from the family's FamilyDefaults unless given.
 struct Args {
   std::string env = "point_mass";
   std::string method = "fewshot";
   std::filesystem::path pretrained;
   std::filesystem::path out;
-  std::int64_t queries = 36;
-  std::int64_t perSession = 6;
-  std::int64_t sessionEvery = 20000;
-  std::int64_t steps = 250000;
-  std::int64_t warmup = 10000;
+  std::int64_t queries = 0;       // (family)
+  std::int64_t perSession = 0;    // (family)
+  std::int64_t sessionEvery = 0;  // (family)
+  std::int64_t steps = 0;         // (family)
+  std::int64_t warmup = 0;        // (family)
   std::int64_t firstSession = -1;
   std::vector<double> goal;
   std::string teacher = "oracle";
@@ -87,23 +108,74 @@ struct Args {
   std::int64_t uniformQueries = 0;
   std::uint64_t seed = 0;
   int threads = 1;
-  std::int64_t evalEvery = 8000;
-  int evalEpisodes = 10;
+  std::int64_t evalEvery = 0;  // (family)
+  int evalEpisodes = 0;        // (family)
   std::int64_t checkpointEvery = 10000;
-  int segmentLength = 10;
+  int segmentLength = 0;  // (family)
   int episodeSteps = 0;
-  std::vector<Eigen::Index> sacHidden{256, 256};
+  std::vector<Eigen::Index> sacHidden;  // (family)
   Eigen::Index batchSize = 512;
   std::vector<Eigen::Index> rewardHidden{256, 256, 256};
   int ensemble = 3;
-  double rewardScale = 2.0;
-  double rewardShift = -2.0;
+  double rewardScale = 0.0;  // (family)
+  double rewardShift = 0.0;  // (family)
   std::string rewardMode = "on-batch";
   std::int64_t stopAtStep = -1;  // hidden: return at this step as if killed (tests)
   std::string host = "127.0.0.1";  // --teacher web
   int port = 8080;
   std::string token;
 };
+
+//! Fills the (family) fields that were not given on the command line.
+void applyFamilyDefaults(Args& a, const CLI::App& app, const metapref::FamilyDefaults& d) {
+  auto unset = [&](const char* flag) { return app.count(flag) == 0; };
+  if (unset("--queries")) a.queries = d.queries;
+  if (unset("--per-session")) a.perSession = d.perSession;
+  if (unset("--session-every")) a.sessionEvery = d.sessionEvery;
+  if (unset("--steps")) a.steps = d.steps;
+  if (unset("--warmup")) a.warmup = d.warmupSteps;
+  if (unset("--eval-every")) a.evalEvery = d.evalEvery;
+  if (unset("--eval-episodes")) a.evalEpisodes = d.evalEpisodes;
+  if (unset("--segment-length")) a.segmentLength = d.segmentLength;
+  if (unset("--sac-hidden")) a.sacHidden = d.sacHidden;
+  if (unset("--reward-scale")) a.rewardScale = d.rewardScale;
+  if (unset("--reward-shift")) a.rewardShift = d.rewardShift;
+}
+
+std::string numText(double v) {
+  std::ostringstream os;
+  os << v;
+  return os.str();
+}
+
+/**
+ * "default per --env: 10 (point_mass, reacher); 25 (cheetah_velocity, ...)": a
+ * family-dependent default for --help, grouping the families that share a value.
+ */
+template <class F>
+std::string perFamily(F value) {
+  const metapref::EnvironmentRegistry r = metapref::EnvironmentRegistry::builtin();
+  std::vector<std::pair<std::string, std::string>> groups;  // value, names
+  for (const std::string& n : r.names()) {
+    const std::string v = value(r.defaults(n));
+    auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& g) { return g.first == v; });
+    if (it == groups.end()) groups.emplace_back(v, n);
+    else it->second += ", " + n;
+  }
+  std::string s = "default per --env: ";
+  for (std::size_t i = 0; i < groups.size(); ++i)
+    s += (i ? "; " : "") + groups[i].first + " (" + groups[i].second + ")";
+  return s;
+}
+
+//! "cheetah_velocity 500, panda_push 300, ...": the built-in environments' own episode lengths.
+std::string episodeLengths() {
+  const metapref::EnvironmentRegistry r = metapref::EnvironmentRegistry::builtin();
+  std::string s;
+  for (const std::string& n : r.names())
+    s += (s.empty() ? "" : ", ") + n + " " + std::to_string(r.make(n).maxEpisodeSteps());
+  return s;
+}
 
 //! A bad argument: printed as one line, exit code 2.
 struct BadArgument : std::runtime_error {
@@ -226,31 +298,52 @@ static_assert(metapref::query::QuerySampler<ProgramSampler, Model>);
 // ---- argument checks ----
 
 metapref::AnyEnvironment makeEnv(const Args& a) {
-  using namespace metapref;
-  if (a.episodeSteps <= 0) return makeEnvironment(a.env);
-  if (a.env == "point_mass") return AnyEnvironment(PointMass(PointMassOptions{.maxEpisodeSteps = a.episodeSteps}));
-  if (a.env == "point_mass_barrier") {
-    PointMassBarrierOptions o;
-    o.maxEpisodeSteps = a.episodeSteps;
-    return AnyEnvironment(PointMassBarrier(o));
+  try {
+    return metapref::makeEnvironment(a.env, {.maxEpisodeSteps = a.episodeSteps});
+  } catch (const metapref::InvalidArgument& e) {
+    throw BadArgument(std::string("--episode-steps: ") + e.what());
   }
-  if (a.env == "reacher") {
-    ReacherOptions o;
-    o.maxEpisodeSteps = a.episodeSteps;
-    return AnyEnvironment(Reacher(o));
-  }
-  throw BadArgument("--episode-steps: not supported for env `" + a.env + "`");
 }
 
-//! The goal's documented range, checked before the environment's own check.
-void checkGoal(const Args& a, const metapref::Task& goal, metapref::AnyEnvironment& env) {
+//! One goal parameter's documented range (closed interval).
+struct GoalRange {
+  const char* what;
+  double lo, hi;
+};
+
+//! The documented goal ranges that the environments' setTask() does not check themselves.
+std::vector<GoalRange> goalRanges(const std::string& env) {
+  using metapref::PandaReach;
+  if (env == "reacher") return {{"reacher angle theta", 0.0, 2 * std::numbers::pi}};  // rho: setTask()
+  if (env == "cheetah_velocity") return {{"cheetah_velocity target velocity (m/s)", 0.25, 2.75}};
+  if (env == "panda_reach")
+    return {{"panda_reach gx (the authors' goal box)", PandaReach::goalLow().x(), PandaReach::goalHigh().x()},
+            {"panda_reach gy (the authors' goal box)", PandaReach::goalLow().y(), PandaReach::goalHigh().y()},
+            {"panda_reach gz (the authors' goal box)", PandaReach::goalLow().z(), PandaReach::goalHigh().z()}};
+  if (env == "panda_push")
+    return {{"panda_push gx (the region of the authors' goals)", 0.25, 0.65},
+            {"panda_push gy (the region of the authors' goals)", -0.35, 0.35}};
+  return {};  // point_mass, point_mass_barrier: their setTask() checks the documented ranges
+}
+
+std::string rangeText(double lo, double hi) {
+  if (lo == 0.0 && hi == 2 * std::numbers::pi) return "[0, 2 pi]";
+  return "[" + numText(lo) + ", " + numText(hi) + "]";
+}
+
+//! The goal's arity and documented range, checked before the environment's own check.
+void checkGoal(const Args& a, const metapref::Task& goal, const metapref::TaskFamily& family,
+               metapref::AnyEnvironment& env) {
   const std::string got = goal.toString();
-  const bool planar = a.env == "point_mass" || a.env == "point_mass_barrier" || a.env == "reacher";
-  if (planar && goal.size() != 2)
-    throw BadArgument("--goal: expected 2 numbers for " + a.env + ", got " + std::to_string(goal.size()) + " (" + got +
-                      ")");
-  if (a.env == "reacher" && !(goal[0] >= 0.0 && goal[0] <= 2 * std::numbers::pi))
-    throw BadArgument("--goal: reacher angle theta, expected a value in [0, 2 pi], got " + got);
+  const std::size_t arity = family.evaluation.size();
+  if (goal.size() != arity)
+    throw BadArgument("--goal: expected " + std::to_string(arity) + (arity == 1 ? " number" : " numbers") + " for " +
+                      a.env + ", got " + std::to_string(goal.size()) + " (" + got + ")");
+  const std::vector<GoalRange> ranges = goalRanges(a.env);
+  for (std::size_t i = 0; i < ranges.size() && i < goal.size(); ++i)
+    if (!(goal[i] >= ranges[i].lo && goal[i] <= ranges[i].hi))
+      throw BadArgument("--goal: " + std::string(ranges[i].what) + ", expected a value in " +
+                        rangeText(ranges[i].lo, ranges[i].hi) + ", got " + numText(goal[i]) + " (goal " + got + ")");
   try {
     env.setTask(goal);
   } catch (const metapref::Error& e) {
@@ -394,7 +487,7 @@ int run(Args a) {
   const TaskFamily family = makeTaskFamily(a.env);
   AnyEnvironment env = makeEnv(a);
   const Task goal = a.goal.empty() ? family.evaluation : Task(a.goal);
-  checkGoal(a, goal, env);
+  checkGoal(a, goal, family, env);
   const bool usesModel = a.method != "sac";
   const bool needsCheckpoint = a.method == "fewshot" || a.method == "init";
   if (a.firstSession >= a.steps)
@@ -414,22 +507,26 @@ int run(Args a) {
       throw BadArgument("--pretrained: required by --method " + a.method + " (a checkpoint written by pretrain)");
     if (!fs::is_regular_file(a.pretrained))
       throw BadArgument("--pretrained: no such file `" + a.pretrained.string() + "`");
-    const fs::path side = a.pretrained.string() + ".json";
-    if (fs::exists(side)) {
-      std::string family;
-      try {
-        family = nlohmann::json::parse(readFile(side)).at("env").get<std::string>();
-      } catch (const std::exception& e) {
-        throw BadArgument("--pretrained: unreadable sidecar `" + side.string() + "` (" + oneLine(e.what()) + ")");
-      }
-      if (family != a.env)
-        throw BadArgument("--pretrained: `" + a.pretrained.string() + "` was meta-trained on " + family + " (" +
-                          side.string() + "), not on " + a.env);
-    }
     try {
       const std::string bytes = readFile(a.pretrained);
       crc = detail::crc32(bytes.data(), bytes.size());
       const MetaCheckpoint<float> c = loadMetaCheckpoint<float>(a.pretrained);
+      // The family: recorded in the checkpoint (format 2), else in pretrain's sidecar if present.
+      std::string trained = c.taskFamily, source = "the checkpoint";
+      const fs::path side = a.pretrained.string() + ".json";
+      if (trained.empty() && fs::exists(side)) {
+        try {
+          trained = nlohmann::json::parse(readFile(side)).at("env").get<std::string>();
+          source = side.string();
+        } catch (const std::exception& e) {
+          throw BadArgument("--pretrained: unreadable sidecar `" + side.string() + "` (" + oneLine(e.what()) + ")");
+        }
+      }
+      try {
+        checkTaskFamily("--pretrained: `" + a.pretrained.string() + "` (" + source + ")", a.env, trained);
+      } catch (const FormatError& e) {
+        throw BadArgument(e.what());
+      }
       const auto width = env.observationDim() + env.actionDim();
       if (!c.architecture.sizes.empty() && c.architecture.sizes.front() != width)
         throw BadArgument("--pretrained: `" + a.pretrained.string() + "` holds a reward model for inputs of width " +
@@ -507,7 +604,9 @@ int run(Args a) {
 int main(int argc, char** argv) {
   CLI::App app{"Preference-based RL on one task: few-shot adaptation of a meta-learned reward model (fewshot),\n"
                "PEBBLE from scratch (pebble), PEBBLE from the meta-learned start (init), or SAC on the true\n"
-               "reward (sac).  Defaults: the paper's human-budget point-mass setting."};
+               "reward (sac).  Defaults: the paper's settings for the chosen --env (flags marked `per --env`\n"
+               "take the family's value unless given)."};
+  using metapref::FamilyDefaults;
   app.get_formatter()->column_width(34);
   Args a;
   const std::vector<std::string> envs = metapref::EnvironmentRegistry::builtin().names();
@@ -521,18 +620,30 @@ int main(int argc, char** argv) {
   app.add_option("--pretrained", a.pretrained, "meta-learned checkpoint from pretrain (required by fewshot and init)");
   app.add_option("--out", a.out, "run folder (created; rerun to resume)")->required();
   app.add_option("--goal", a.goal,
-                 "task parameters A,B (default: the family's evaluation task, -0.75,0.8 for point_mass; "
-                 "point mass goals in [-1,1]^2, barrier gx in [-1,1] and gy in (0,1], reacher theta in [0,2pi] "
-                 "and rho with 0.2 rho in [0.05,0.2])")
+                 "task parameters A[,B[,C]] (default: the family's evaluation task, e.g. -0.75,0.8 for point_mass, "
+                 "1.5 for cheetah_velocity); point mass goals in [-1,1]^2, barrier gx in [-1,1] and gy in (0,1], "
+                 "reacher theta in [0,2pi] and rho with 0.2 rho in [0.05,0.2], cheetah_velocity v* in [0.25,2.75], "
+                 "panda_reach (gx,gy,gz) in [0.1,1]x[-0.4,0.4]x[0.12,1], panda_push (gx,gy) in "
+                 "[0.25,0.65]x[-0.35,0.35]")
       ->delimiter(',')->expected(1, 3)->allow_extra_args(false);
-  app.add_option("--queries", a.queries, "total feedback budget (skipped queries count)")
-      ->capture_default_str()->check(atLeast(1));
-  app.add_option("--per-session", a.perSession, "queries per session M")->capture_default_str()->check(atLeast(1));
-  app.add_option("--session-every", a.sessionEvery, "steps between sessions K")
-      ->capture_default_str()->check(atLeast(1));
-  app.add_option("--steps", a.steps, "environment steps")->capture_default_str()->check(atLeast(1));
-  app.add_option("--warmup", a.warmup, "random-action steps before the agent acts and learns")
-      ->capture_default_str()->check(atLeast(0));
+  app.add_option("--queries", a.queries,
+                 "total feedback budget (skipped queries count); " +
+                     perFamily([](const FamilyDefaults& d) { return numText(double(d.queries)); }))
+      ->check(atLeast(1));
+  app.add_option("--per-session", a.perSession,
+                 "queries per session M; " + perFamily([](const FamilyDefaults& d) { return numText(double(d.perSession)); }))
+      ->check(atLeast(1));
+  app.add_option("--session-every", a.sessionEvery,
+                 "steps between sessions K; " +
+                     perFamily([](const FamilyDefaults& d) { return numText(double(d.sessionEvery)); }))
+      ->check(atLeast(1));
+  app.add_option("--steps", a.steps,
+                 "environment steps; " + perFamily([](const FamilyDefaults& d) { return std::to_string(d.steps); }))
+      ->check(atLeast(1));
+  app.add_option("--warmup", a.warmup,
+                 "random-action steps before the agent acts and learns; " +
+                     perFamily([](const FamilyDefaults& d) { return std::to_string(d.warmupSteps); }))
+      ->check(atLeast(0));
   app.add_option("--first-session", a.firstSession, "step of the first session (-1: the end of the warm-up)")
       ->capture_default_str()->check(atLeast(-1));
   app.add_option("--teacher", a.teacher,
@@ -550,31 +661,51 @@ int main(int argc, char** argv) {
   app.add_option("--seed", a.seed, "random seed")->capture_default_str();
   app.add_option("--threads", a.threads, "worker threads (results do not depend on it)")
       ->capture_default_str()->check(CLI::Range(1, 256));
-  app.add_option("--eval-every", a.evalEvery, "steps between evaluations")->capture_default_str()->check(atLeast(1));
-  app.add_option("--eval-episodes", a.evalEpisodes, "deterministic episodes per evaluation")
-      ->capture_default_str()->check(CLI::Range(1, 100000));
+  app.add_option("--eval-every", a.evalEvery,
+                 "steps between evaluations; " +
+                     perFamily([](const FamilyDefaults& d) { return std::to_string(d.evalEvery); }))
+      ->check(atLeast(1));
+  app.add_option("--eval-episodes", a.evalEpisodes,
+                 "deterministic episodes per evaluation; " +
+                     perFamily([](const FamilyDefaults& d) { return std::to_string(d.evalEpisodes); }))
+      ->check(CLI::Range(1, 100000));
   app.add_option("--checkpoint-every", a.checkpointEvery, "steps between checkpoints (0: after sessions only)")
       ->capture_default_str()->check(atLeast(0));
-  app.add_option("--segment-length", a.segmentLength, "steps per query segment")
-      ->capture_default_str()->check(CLI::Range(1, 100000));
-  app.add_option("--episode-steps", a.episodeSteps, "episode time limit (0: the env's own, 1000 for point_mass)")
+  app.add_option("--segment-length", a.segmentLength,
+                 "steps per query segment; " +
+                     perFamily([](const FamilyDefaults& d) { return std::to_string(d.segmentLength); }))
+      ->check(CLI::Range(1, 100000));
+  app.add_option("--episode-steps", a.episodeSteps, "episode time limit (0: the env's own: " + episodeLengths() + ")")
       ->capture_default_str()->check(CLI::Range(0, 1 << 30));
-  app.add_option("--sac-hidden", a.sacHidden, "SAC actor and critic hidden widths")
-      ->delimiter(',')->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
+  app.add_option("--sac-hidden", a.sacHidden,
+                 "SAC actor and critic hidden widths; " + perFamily([](const FamilyDefaults& d) {
+                   std::string t;
+                   for (auto h : d.sacHidden) {
+                     if (!t.empty()) t += ',';
+                     t += std::to_string(h);
+                   }
+                   return t;
+                 }))
+      ->delimiter(',')->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
   app.add_option("--batch-size", a.batchSize, "SAC batch size")
       ->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 24));
   app.add_option("--reward-hidden", a.rewardHidden, "reward network hidden widths (must match --pretrained)")
       ->delimiter(',')->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
   app.add_option("--ensemble", a.ensemble, "reward ensemble members E (must match --pretrained)")
       ->capture_default_str()->check(CLI::Range(1, 64));
-  app.add_option("--reward-scale", a.rewardScale, "learned reward = scale * mean_e r_e + shift")
-      ->capture_default_str()->check(CLI::Range(-1e6, 1e6));
-  app.add_option("--reward-shift", a.rewardShift, "(see --reward-scale)")->capture_default_str()->check(CLI::Range(-1e6, 1e6));
+  app.add_option("--reward-scale", a.rewardScale,
+                 "learned reward = scale * mean_e r_e + shift; " +
+                     perFamily([](const FamilyDefaults& d) { return numText(d.rewardScale); }))
+      ->check(CLI::Range(-1e6, 1e6));
+  app.add_option("--reward-shift", a.rewardShift,
+                 "(see --reward-scale); " + perFamily([](const FamilyDefaults& d) { return numText(d.rewardShift); }))
+      ->check(CLI::Range(-1e6, 1e6));
   app.add_option("--reward-mode", a.rewardMode, "on-batch (the authors') or relabel (B-Pref's)")
       ->capture_default_str()->check(CLI::IsMember({"on-batch", "relabel"}));
   app.add_option("--stop-at-step", a.stopAtStep, "")->group("");  // hidden: stop as if killed (tests)
   try {
     app.parse(argc, argv);
+    applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env));
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {

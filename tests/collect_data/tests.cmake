@@ -3,6 +3,7 @@
 #   programs.collect_data.help           --help exits 0
 #   programs.collect_data.bad.<case>     bad arguments exit 2 with a one-line message
 #   programs.collect_data.small          a small collection writes its files
+#   programs.collect_data.cheetah_sac    a small SAC-replay collection for the cheetah
 if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/collect_data.cpp")
   set(_cd "$<TARGET_FILE:collect_data>")
   set(_cdw "${CMAKE_CURRENT_BINARY_DIR}/collect_data")
@@ -23,5 +24,12 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/collect_da
     COMMAND ${CMAKE_COMMAND} "-DCMD=${_cd};--env;reacher;--out;${_cdw}/small;--steps-per-task;600;--comparisons-per-task;20"
       -DEXPECT_RC=0 "-DCLEAN=${_cdw}/small" -P ${_cdexpect})
   list(APPEND _cdtests programs.collect_data.small)
+  # The cheetah's default data is SAC replay (tiny agents here); it has no scripted expert.
+  add_test(NAME programs.collect_data.cheetah_sac
+    COMMAND ${CMAKE_COMMAND} "-DCMD=${_cd};--env;cheetah_velocity;--out;${_cdw}/cheetah;--steps-per-task;300;--comparisons-per-task;10;--sac-warmup;100;--sac-hidden;16;--sac-batch-size;16;--episode-steps;100;--threads;2"
+      -DEXPECT_RC=0 "-DCLEAN=${_cdw}/cheetah" -P ${_cdexpect})
+  list(APPEND _cdtests programs.collect_data.cheetah_sac)
+  _metapref_collect_bad(cheetah_mix "--mix: cheetah_velocity has no scripted expert" --env cheetah_velocity
+                        --out ${_cdw}/bad --data behaviour --mix 1,1,0)
   set_tests_properties(${_cdtests} PROPERTIES LABELS programs TIMEOUT 120)
 endif()

@@ -4,6 +4,9 @@
 # summary:  runs --method fewshot to the end and checks summary.json's documented keys.
 # resume:   stops a run mid-way (--stop-at-step), reruns the same command, and compares the
 #           summary and metrics.csv with an uninterrupted run (wall time excepted).
+# family:   for -DENV=<name> (and -DGOAL0=<first goal value>): pretrain writes WORK/<name>.ckpt
+#           with the family's own defaults except tiny sizes (and --episode-steps 100, checked in
+#           the sidecar), then fewshot_pbrl --method fewshot loads it and runs to summary.json.
 set(ckpt "${WORK}/tiny.ckpt")
 set(model_flags --reward-hidden 16 --ensemble 2)
 set(run_flags --env point_mass --method fewshot --pretrained "${ckpt}" ${model_flags}
@@ -92,6 +95,50 @@ elseif(MODE STREQUAL "resume")
   file(READ "${WORK}/killed/labels.log" lb)
   if(NOT la STREQUAL lb)
     message(FATAL_ERROR "resumed labels.log differs")
+  endif()
+elseif(MODE STREQUAL "family")
+  set(fckpt "${WORK}/${ENV}.ckpt")
+  set(frun "${WORK}/${ENV}-run")
+  file(REMOVE_RECURSE "${frun}")
+  file(REMOVE "${fckpt}" "${fckpt}.json")
+  file(MAKE_DIRECTORY "${WORK}")
+  run_ok(${PRETRAIN} --env ${ENV} --out "${fckpt}" --seed 1 --outer-steps 2 --train-tasks 4 --steps-per-task 300
+         --sac-warmup 100 --sac-hidden 16,16 --sac-batch-size 32 --episode-steps 100 --comparisons-per-task 40
+         --validation-comparisons 40 ${model_flags} --support 8 --query 8 --eval-every 1 --validation-batches 1
+         --threads 2)
+  file(READ "${fckpt}.json" side)
+  string(JSON senv GET "${side}" env)
+  string(JSON sep GET "${side}" episode_steps)
+  string(JSON sseg GET "${side}" segment_length)
+  string(JSON strain GET "${side}" train_tasks)
+  if(NOT senv STREQUAL "${ENV}" OR NOT sep EQUAL 100 OR NOT sseg EQUAL 25 OR NOT strain EQUAL 4)
+    message(FATAL_ERROR "unexpected pretrain sidecar (segments of 25 steps are the family default):\n${side}")
+  endif()
+  run_ok(${FEWSHOT} --env ${ENV} --method fewshot --pretrained "${fckpt}" ${model_flags} --sac-hidden 16,16
+         --batch-size 32 --steps 2000 --warmup 500 --session-every 500 --queries 6 --per-session 2 --eval-every 1000
+         --eval-episodes 1 --episode-steps 100 --checkpoint-every 0 --seed 3 --out "${frun}")
+  file(READ "${frun}/summary.json" j)
+  foreach(key env method seed goal queries_asked queries_labelled env_steps final_eval_return
+              final_success_rate final_goal_distance wall_seconds)
+    string(JSON v ERROR_VARIABLE e GET "${j}" ${key})
+    if(e)
+      message(FATAL_ERROR "summary.json lacks `${key}`:\n${j}")
+    endif()
+  endforeach()
+  string(JSON env GET "${j}" env)
+  string(JSON method GET "${j}" method)
+  string(JSON steps GET "${j}" env_steps)
+  string(JSON asked GET "${j}" queries_asked)
+  string(JSON g0 GET "${j}" goal 0)
+  string(JSON ret GET "${j}" final_eval_return)
+  if(NOT env STREQUAL "${ENV}" OR NOT method STREQUAL "fewshot" OR NOT steps EQUAL 2000 OR NOT asked EQUAL 6
+     OR NOT g0 EQUAL ${GOAL0} OR NOT ret LESS 0)
+    message(FATAL_ERROR "unexpected summary:\n${j}")
+  endif()
+  file(READ "${frun}/run.json" rj)
+  string(JSON rseg GET "${rj}" arguments segment_length)
+  if(NOT rseg EQUAL 25)
+    message(FATAL_ERROR "fewshot_pbrl did not take the family's segment length 25:\n${rj}")
   endif()
 else()
   message(FATAL_ERROR "unknown MODE `${MODE}`")

@@ -10,6 +10,10 @@
 #   programs.pretrain.tiny            a few outer steps write a checkpoint (fixture)
 #   programs.fewshot_pbrl.summary     a tiny fewshot run writes summary.json with every key
 #   programs.fewshot_pbrl.resume      a run stopped mid-way and rerun ends as an uninterrupted one
+#   programs.family.<env>             cheetah_velocity, panda_reach, panda_push: pretrain with tiny
+#                                     sizes writes a checkpoint that fewshot_pbrl --method fewshot
+#                                     loads and runs to summary.json (fixture of the checks below)
+#   programs.fewshot_pbrl.bad.<env>_* their goal range and arity, a checkpoint of another family
 # All are labelled `programs`.
 if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pbrl.cpp"
    AND EXISTS "${PROJECT_SOURCE_DIR}/examples/pretrain.cpp")
@@ -43,6 +47,18 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   _metapref_bad(goal_arity "--goal: expected 2 numbers" --method pebble --goal 0.5,0.5,0.5)
   _metapref_bad(reacher_goal "--goal: reacher angle theta" --env reacher --method pebble --goal 7,0.5)
   _metapref_bad(reacher_radius "--goal: .*goal radius 0.2 rho" --env reacher --method pebble --goal 1,2)
+  _metapref_bad(cheetah_goal "--goal: cheetah_velocity target velocity \\(m/s\\), expected a value in \\[0.25, 2.75\\], got 3"
+                --env cheetah_velocity --method pebble --goal 3)
+  _metapref_bad(cheetah_goal_arity "--goal: expected 1 number for cheetah_velocity, got 2" --env cheetah_velocity
+                --method pebble --goal 1.5,0)
+  _metapref_bad(panda_reach_goal "--goal: panda_reach gz \\(the authors' goal box\\), expected a value in \\[0.12, 1\\], got 0.05"
+                --env panda_reach --method pebble --goal 0.5,0,0.05)
+  _metapref_bad(panda_reach_goal_arity "--goal: expected 3 numbers for panda_reach, got 2" --env panda_reach
+                --method pebble --goal 0.5,0.3)
+  _metapref_bad(panda_push_goal "--goal: panda_push gx \\(the region of the authors' goals\\), expected a value in \\[0.25, 0.65\\], got 0.8"
+                --env panda_push --method pebble --goal 0.8,0.1)
+  _metapref_bad(panda_push_goal_arity "--goal: expected 2 numbers for panda_push, got 3" --env panda_push
+                --method pebble --goal 0.35,0.3,0.1)
   _metapref_bad(no_checkpoint "--pretrained: required by --method fewshot" --method fewshot)
   _metapref_bad(missing_checkpoint "--pretrained: no such file" --method init --pretrained ${_pw}/nowhere.ckpt)
   _metapref_bad(damaged_checkpoint "--pretrained: .*bad magic" --method fewshot
@@ -59,9 +75,14 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   _metapref_pretrain_bad(tasks_per_batch "--tasks-per-batch: expected <= 16" --env point_mass --out ${_pw}/x.ckpt
                          --tasks-per-batch 17)
   _metapref_pretrain_bad(out_is_folder "--out: expected a file name" --env point_mass --out ${CMAKE_CURRENT_LIST_DIR})
+  _metapref_pretrain_bad(train_tasks "--train-tasks: expected <= 8 \\(training tasks of cheetah_velocity\\), got 9"
+                         --env cheetah_velocity --out ${_pw}/x.ckpt --train-tasks 9)
+  _metapref_pretrain_bad(cheetah_mix "--mix: cheetah_velocity has no scripted expert" --env cheetah_velocity
+                         --out ${_pw}/x.ckpt --data behaviour --mix 1,1,0)
 
   # End to end with tiny sizes: the checkpoint is a fixture of the tests after it.
   set(_e2e_args "-DPRETRAIN=$<TARGET_FILE:pretrain>" "-DFEWSHOT=${_fs}" "-DWORK=${_pw}/e2e")
+  set(_small_model --reward-hidden 16 --ensemble 2)
   add_test(NAME programs.pretrain.tiny COMMAND ${CMAKE_COMMAND} ${_e2e_args} -DMODE=pretrain -P ${_e2e})
   add_test(NAME programs.fewshot_pbrl.summary COMMAND ${CMAKE_COMMAND} ${_e2e_args} -DMODE=summary -P ${_e2e})
   add_test(NAME programs.fewshot_pbrl.resume COMMAND ${CMAKE_COMMAND} ${_e2e_args} -DMODE=resume -P ${_e2e})
@@ -79,6 +100,29 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
       -DEXPECT_RC=2 "-DEXPECT_REGEX=--out: folder .* holds a run with other arguments" -DONE_LINE=ON -P ${_expect})
   set_tests_properties(programs.fewshot_pbrl.bad.other_run PROPERTIES FIXTURES_REQUIRED "metapref_tiny_ckpt;metapref_tiny_run")
   list(APPEND _tests programs.fewshot_pbrl.bad.other_run)
+
+  # The harder families end to end, each with its own checkpoint (a fixture of the checks after it).
+  foreach(_fam cheetah_velocity:1.5 panda_reach:0.55 panda_push:0.35)
+    string(REPLACE ":" ";" _fam "${_fam}")
+    list(GET _fam 0 _env)
+    list(GET _fam 1 _g0)
+    add_test(NAME programs.family.${_env}
+      COMMAND ${CMAKE_COMMAND} "-DPRETRAIN=$<TARGET_FILE:pretrain>" "-DFEWSHOT=${_fs}" "-DWORK=${_pw}/family"
+        -DMODE=family -DENV=${_env} -DGOAL0=${_g0} -P ${_e2e})
+    set_tests_properties(programs.family.${_env} PROPERTIES FIXTURES_SETUP metapref_ckpt_${_env})
+    list(APPEND _tests programs.family.${_env})
+  endforeach()
+  # A checkpoint of another family is refused by name, also when the input widths agree
+  # (panda_reach and point_mass both have 3 + 3 = 4 + 2 = 6 inputs).  Tiny run sizes so that a
+  # regression fails quickly (exit 0) rather than by the timeout.
+  set(_small_model ${_small_model} --steps 60 --warmup 10 --session-every 20 --queries 2 --per-session 2
+      --eval-every 60 --eval-episodes 1 --episode-steps 20 --sac-hidden 8 --batch-size 8)
+  _metapref_bad(other_family "--pretrained: .*cheetah_velocity.ckpt.*other task family, expected panda_push, got cheetah_velocity"
+                --env panda_push --method fewshot --pretrained ${_pw}/family/cheetah_velocity.ckpt ${_small_model})
+  set_tests_properties(programs.fewshot_pbrl.bad.other_family PROPERTIES FIXTURES_REQUIRED metapref_ckpt_cheetah_velocity)
+  _metapref_bad(other_family_same_width "--pretrained: .*other task family, expected point_mass, got panda_reach"
+                --env point_mass --method init --pretrained ${_pw}/family/panda_reach.ckpt ${_small_model})
+  set_tests_properties(programs.fewshot_pbrl.bad.other_family_same_width PROPERTIES FIXTURES_REQUIRED metapref_ckpt_panda_reach)
 
   set_tests_properties(${_tests} PROPERTIES LABELS programs TIMEOUT 300)
 endif()
