@@ -1,12 +1,19 @@
 // Tests of the simulated teachers: the scripted oracle and each knob of B-Pref's teacher,
-// measured over many comparisons.
+// measured over many comparisons; and the drawings the human teachers show of the cheetah and
+// Panda tasks (scenes from observations).
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <numbers>
 #include <string>
 #include <vector>
 
+#include <metapref/envs/any_environment.hpp>
+#include <metapref/envs/cheetah.hpp>
+#include <metapref/envs/panda_push.hpp>
+#include <metapref/envs/panda_reach.hpp>
 #include <metapref/teacher.hpp>
+#include <metapref/teacher/render.hpp>
 
 using namespace metapref;
 using Catch::Matchers::Contains;
@@ -27,6 +34,40 @@ Segment evenSeg(double total, int k = 10) { return seg(std::vector<double>(std::
 
 // Three standard errors of a Bernoulli(p) frequency over n draws.
 double se3(double p, int n) { return 3.0 * std::sqrt(p * (1 - p) / n); }
+
+// A k-step rollout of env from reset(seed) under a(t) after `warmUp` steps (the step
+// observations as a segment; the states after each step in `states` when given).
+template <class Env, class Policy>
+Segment rollout(Env& env, std::uint64_t seed, int k, Policy policy, std::vector<Eigen::VectorXd>* states = nullptr,
+                int warmUp = 0) {
+  Rng rng(seed);
+  env.reset(rng);
+  for (int t = 0; t < warmUp; ++t) env.step(policy(t - warmUp));
+  Segment s;
+  s.observations.resize(k, env.observationDim());
+  s.actions.resize(k, env.actionDim());
+  for (int t = 0; t < k; ++t) {
+    const Eigen::VectorXd a = policy(t);
+    s.observations.row(t) = env.step(a).observation.transpose();
+    s.actions.row(t) = a.transpose();
+    if (states) states->push_back(env.state());
+  }
+  return s;
+}
+
+// A cheetah gait: each hinge driven by a sine at 2 Hz, phases 1.6 rad apart (from seed 11 it
+// runs forward upright at about 1.4 m/s after 40 steps).
+Eigen::VectorXd gait(int t, double phase = 0.0) {
+  Eigen::VectorXd a(6);
+  for (int j = 0; j < 6; ++j) a(j) = std::sin(2 * std::numbers::pi * 2.0 * 0.05 * t + phase - 1.6 * j);
+  return a;
+}
+
+std::string joined(const std::vector<std::string>& grid) {
+  std::string all;
+  for (const auto& row : grid) all += row + "\n";
+  return all;
+}
 
 }  // namespace
 
@@ -268,4 +309,178 @@ TEST_CASE("NoisyTeacher: presets over 200k comparisons (statistics at scale)", "
       CHECK(std::abs(double(second) / (n / 40) - p) < std::max(se3(p, n / 40), 1e-9));
     }
   }
+}
+
+TEST_CASE("sceneFunction: cheetah and Panda tasks are drawn from real observations, never the goal",
+          "[teacher][render]") {
+  Rng rng(3);
+  auto check = [&](auto env, const Eigen::VectorXd& action) {
+    INFO(env.name());
+    static_assert(SceneFromObservation<decltype(env)>);
+    env.reset(rng);
+    const Eigen::VectorXd obs = env.step(action).observation;
+    for (const SceneFunction& f : {sceneFunction(env), sceneFunction(makeEnvironment(env.name()))}) {
+      const std::optional<Scene> s = f(obs);
+      REQUIRE(s);
+      CHECK_FALSE(s->goal.has_value());
+      CHECK(s->links.empty() == (env.name() == PandaReach::kName));  // reach: the hand alone
+      CHECK_FALSE(s->bodies.empty());
+      CHECK_FALSE(f(Eigen::VectorXd::Zero(obs.size() + 1)));  // wrong size: no scene
+      Eigen::VectorXd bad = obs;
+      bad(0) = std::numeric_limits<double>::quiet_NaN();
+      CHECK_FALSE(f(bad));
+    }
+    CHECK(makeEnvironment(env.name()).hasSceneFromObservation());
+  };
+  check(Cheetah{}, Eigen::VectorXd::Constant(6, 0.3));
+  check(PandaReach{}, Eigen::Vector3d(1.0, -0.5, -1.0));
+  check(PandaPush{}, Eigen::Vector3d(0.2, 0.5, -1.0));
+  // The planar tasks keep the setState route, also through AnyEnvironment.
+  const AnyEnvironment pm = makeEnvironment("point_mass");
+  CHECK_FALSE(pm.hasSceneFromObservation());
+  CHECK_FALSE(pm.sceneFromObservation(Eigen::Vector4d(0.1, 0.2, 0, 0)));
+  const std::optional<Scene> ps = sceneFunction(pm)(Eigen::Vector4d(0.1, 0.2, 0, 0));
+  REQUIRE(ps);
+  CHECK(ps->bodies.at(0).center.isApprox(Eigen::Vector2d(0.1, 0.2)));
+}
+
+TEST_CASE("Cheetah scene from an observation: the env's own kinematics at x = 0, link lengths kept",
+          "[teacher][render]") {
+  Cheetah env;
+  std::vector<Eigen::VectorXd> states;
+  const Segment seg = rollout(env, 11, 20, [](int t) { return gait(t); }, &states, 40);
+  const Eigen::Index last = seg.length() - 1;
+  const Eigen::VectorXd obs = seg.observations.row(last).transpose();
+  const std::optional<Scene> s = env.sceneFromObservation(obs);
+  REQUIRE(s);
+  Cheetah::Vec q = states.back().head<9>();
+  const double x = q(0);
+  q(0) = 0.0;
+  const auto pts = env.contactPoints(q);
+  REQUIRE(s->bodies.size() == pts.size());
+  for (std::size_t c = 0; c < pts.size(); ++c) CHECK((s->bodies[c].center - pts[c]).norm() < 1e-9);
+  // Links: torso (back hip - front hip), then each leg hip - knee - ankle - toe.
+  REQUIRE(s->links.size() == 7);
+  CHECK((s->links[0].from - pts[0]).norm() < 1e-9);
+  CHECK((s->links[0].to - pts[4]).norm() < 1e-9);
+  const double lengths[7] = {1.0,
+                             std::hypot(0.16, 0.25),
+                             std::hypot(0.28, 0.14),
+                             std::hypot(0.055, 0.188),
+                             std::hypot(0.14, 0.24),
+                             std::hypot(0.13, 0.18),
+                             std::hypot(0.085, 0.128)};
+  for (int leg = 0; leg < 2; ++leg)
+    for (int k = 0; k < 3; ++k) {
+      const SceneSegment& l = s->links[static_cast<std::size_t>(1 + 3 * leg + k)];
+      CHECK((l.from - pts[static_cast<std::size_t>(4 * leg + k)]).norm() < 1e-9);
+      CHECK((l.to - pts[static_cast<std::size_t>(4 * leg + k + 1)]).norm() < 1e-9);
+    }
+  for (std::size_t i = 0; i < 7; ++i) CHECK((s->links[i].to - s->links[i].from).norm() == Approx(lengths[i]).epsilon(1e-12));
+  // The same pose as the env's own scene, shifted by the unobserved x.
+  Cheetah other;
+  other.setState(states.back());
+  const Scene truth = other.scene();
+  for (std::size_t i = 0; i < 7; ++i) {
+    CHECK((truth.links[i].from - Eigen::Vector2d(x, 0) - s->links[i].from).norm() < 1e-9);
+    CHECK((truth.links[i].to - Eigen::Vector2d(x, 0) - s->links[i].to).norm() < 1e-9);
+  }
+  REQUIRE(s->walls.size() == 1);  // the ground line z = 0
+  CHECK(s->walls[0].from.y() == 0.0);
+  CHECK(s->walls[0].to.y() == 0.0);
+  CHECK(s->frameVelocity == Eigen::Vector2d(obs(8), 0.0));
+  CHECK(s->frameTimeStep == env.options().timeStep);
+
+  // Over a segment the frames are placed by the integrated forward velocity: each step's back
+  // hip lies where the true x puts it, up to the trapezoid rule's error.
+  const std::vector<Scene> scenes = segmentScenes(seg, sceneFunction(env));
+  REQUIRE(scenes.size() == static_cast<std::size_t>(seg.length()));
+  double worst = 0.0;
+  for (std::size_t t = 0; t < scenes.size(); ++t) {
+    Cheetah::Vec qt = states[t].head<9>();
+    const double xt = qt(0) - states.front()(0);
+    qt(0) = 0.0;
+    const double drawn = scenes[t].links[0].from.x() - env.contactPoints(qt)[0].x();
+    worst = std::max(worst, std::abs(drawn - xt));
+    CHECK(scenes[t].lower == scenes.front().lower);  // one arena for the segment
+    CHECK(scenes[t].upper == scenes.front().upper);
+    CHECK((scenes[t].links[0].to - scenes[t].links[0].from).norm() == Approx(1.0).epsilon(1e-12));
+  }
+  const double travelled = states.back()(0) - states.front()(0);
+  INFO("travelled " << travelled << " m, worst x error " << worst << " m");
+  CHECK(travelled > 1.0);
+  CHECK(worst < 0.03 * travelled);
+  CHECK(scenes.back().upper.x() - scenes.back().lower.x() >= 3.0 + 0.9 * travelled);
+}
+
+TEST_CASE("Panda scenes from observations: end effector and block where the observation says",
+          "[teacher][render]") {
+  SECTION("reach") {
+    PandaReach env;
+    const Segment seg = rollout(env, 5, 6, [](int t) { return Eigen::Vector3d(0.5, t % 2 ? 1.0 : -1.0, -0.6); });
+    for (Eigen::Index t = 0; t < seg.length(); ++t) {
+      const Eigen::Vector3d e = seg.observations.row(t).transpose();
+      const std::optional<Scene> s = env.sceneFromObservation(Eigen::VectorXd(e));
+      REQUIRE(s);
+      REQUIRE(s->bodies.size() == 1);
+      CHECK(s->bodies[0].center == e.head<2>());
+      CHECK(s->bodies[0].radius == Approx(0.02 + 0.05 * e.z()));
+      CHECK(s->links.empty());     // the joints are not observed: no arm is made up
+      REQUIRE(s->walls.size() == 5);  // the workspace box, the robot's base
+      CHECK(s->walls.back().name == "base");
+      for (std::size_t k = 0; k < 4; ++k)
+        for (const Eigen::Vector2d& p : {s->walls[k].from, s->walls[k].to}) {
+          CHECK((p.x() == 0.1 || p.x() == 1.0));
+          CHECK((p.y() == -0.4 || p.y() == 0.4));
+        }
+      CHECK_FALSE(s->goal);
+    }
+  }
+  SECTION("push") {
+    PandaPush env;
+    const Segment seg = rollout(env, 6, 6, [&](int) { return env.scriptedAction(env.task()); });
+    for (Eigen::Index t = 0; t < seg.length(); ++t) {
+      const Eigen::VectorXd o = seg.observations.row(t).transpose();
+      const std::optional<Scene> s = env.sceneFromObservation(o);
+      REQUIRE(s);
+      REQUIRE(s->bodies.size() == 1);
+      CHECK(s->bodies[0].center == o.head<2>());
+      std::vector<Eigen::Vector2d> corners;
+      for (const SceneSegment& l : s->links)
+        if (l.name == "block_edge") corners.push_back(l.from);
+      REQUIRE(corners.size() == 4);
+      Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+      for (const auto& c : corners) {
+        mean += c / 4.0;
+        CHECK(std::abs(std::abs(c.x() - o(3)) - 0.025) < 1e-12);  // a 5 cm square around (bx, by)
+        CHECK(std::abs(std::abs(c.y() - o(4)) - 0.025) < 1e-12);
+      }
+      CHECK((mean - o.tail<2>()).norm() < 1e-12);
+      CHECK_FALSE(s->goal);
+    }
+  }
+}
+
+TEST_CASE("textPlot draws cheetah and Panda segments, and the drawing follows the trajectory",
+          "[teacher][render]") {
+  auto plots = [](auto env, auto policyA, auto policyB) {
+    INFO(env.name());
+    const SceneFunction f = sceneFunction(env);
+    const auto a = textPlot(segmentScenes(rollout(env, 1, 10, policyA), f));
+    const auto b = textPlot(segmentScenes(rollout(env, 2, 10, policyB), f));
+    const std::string sa = joined(a), sb = joined(b);
+    CHECK(sa.find("no drawing") == std::string::npos);
+    CHECK(std::count_if(sa.begin(), sa.end(), [](char c) { return c != ' ' && c != '\n'; }) > 20);
+    for (char c : {'S', 'E'}) CHECK(sa.find(c) != std::string::npos);
+    CHECK((sa.find('d') != std::string::npos) == (env.name() != PandaReach::kName));  // the last pose
+    CHECK(sa != sb);
+    return sa;
+  };
+  const std::string cheetah = plots(Cheetah{}, [](int t) { return gait(t); }, [](int t) { return gait(t, 1.5); });
+  // The ground line, 200 m long, is clipped to the view and drawn along most of it.
+  CHECK(std::count(cheetah.begin(), cheetah.end(), '#') >= 15);
+  plots(PandaReach{}, [](int) { return Eigen::Vector3d(1, 1, 0); }, [](int) { return Eigen::Vector3d(-1, 0.5, 0); });
+  const std::string p = plots(PandaPush{}, [](int) { return Eigen::Vector3d(0.3, 0.6, -1); },
+                              [](int) { return Eigen::Vector3d(1, -1, 0); });
+  CHECK(p.find('#') != std::string::npos);  // the workspace box
 }

@@ -61,6 +61,8 @@ struct EnvModelBase {
   virtual Eigen::VectorXd state() const = 0;
   virtual void setState(const Eigen::VectorXd& s) = 0;
   virtual Scene scene() const = 0;
+  virtual bool hasSceneFromObservation() const = 0;
+  virtual std::optional<Scene> sceneFromObservation(const Eigen::VectorXd& o) const = 0;
   virtual int maxEpisodeSteps() const = 0;
   virtual int elapsedSteps() const = 0;
   virtual std::string_view name() const = 0;
@@ -86,6 +88,14 @@ struct EnvModel final : EnvModelBase {
   Eigen::VectorXd state() const override { return env.state(); }
   void setState(const Eigen::VectorXd& s) override { env.setState(s); }
   Scene scene() const override { return env.scene(); }
+  static constexpr bool kObservationScenes = requires(const E& e, const Eigen::VectorXd& o) {
+    { e.sceneFromObservation(o) } -> std::same_as<std::optional<Scene>>;
+  };
+  bool hasSceneFromObservation() const override { return kObservationScenes; }
+  std::optional<Scene> sceneFromObservation(const Eigen::VectorXd& o) const override {
+    if constexpr (kObservationScenes) return env.sceneFromObservation(o);
+    return std::nullopt;
+  }
   int maxEpisodeSteps() const override { return env.maxEpisodeSteps(); }
   int elapsedSteps() const override { return env.elapsedSteps(); }
   std::string_view name() const override { return env.name(); }
@@ -137,6 +147,10 @@ class AnyEnvironment {
   Eigen::VectorXd state() const { return self_->state(); }
   void setState(const Eigen::VectorXd& s) { self_->setState(s); }
   Scene scene() const { return self_->scene(); }
+  //! Whether the wrapped environment has sceneFromObservation() (teacher/render.hpp).
+  bool hasSceneFromObservation() const { return self_->hasSceneFromObservation(); }
+  //! The wrapped environment's scene of an observation; std::nullopt if it has no such member.
+  std::optional<Scene> sceneFromObservation(const Eigen::VectorXd& o) const { return self_->sceneFromObservation(o); }
   int maxEpisodeSteps() const { return self_->maxEpisodeSteps(); }
   int elapsedSteps() const { return self_->elapsedSteps(); }
   std::string_view name() const { return self_->name(); }

@@ -50,6 +50,11 @@
  *
  * Task family: 0.25, 0.5, ..., 2.75 m/s; 1.5 is held out for evaluation (the paper's setup),
  * 0.75 and 2.25 for validation (our choice), the other 8 train.
+ *
+ * Drawing: scene() is a side view (links hip-knee-ankle-toe and the torso between the hips, the
+ * contact spheres as bodies, the ground line); sceneFromObservation() draws the same pose at
+ * x = 0 and hands the observed forward velocity to the teachers, which integrate it over a
+ * segment (teacher/render.hpp), so a person sees both the gait and the ground covered.
  */
 #ifndef METAPREF_ENVS_CHEETAH_HPP
 #define METAPREF_ENVS_CHEETAH_HPP
@@ -58,6 +63,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <string_view>
 
 #include <Eigen/Cholesky>
@@ -309,12 +315,40 @@ class Cheetah {
   }
 
   //! Side view: the ground line, torso and legs as links, the contact spheres as bodies.
-  Scene scene() const {
+  Scene scene() const { return sideView(q_, 1.5); }
+
+  /**
+   * The side view of a state known only by its observation (17 finite numbers, else
+   * std::nullopt): the pose is exact (the same forward kinematics as scene(), at base x = 0),
+   * but x itself is not observed, so the scene's frame carries the observed forward velocity
+   * xd (frameVelocity, frameTimeStep = the control step) for segmentScenes() to place the steps
+   * of a segment by integrating it.  The ground line is long (x = -100 .. 100 m) so that it
+   * spans any segment's view.  No goal (the target speed is not drawable anyway).
+   */
+  std::optional<Scene> sceneFromObservation(const Eigen::VectorXd& observation) const {
+    if (observation.size() != observationDim() || !observation.allFinite()) return std::nullopt;
+    Vec q;
+    q(0) = 0.0;
+    q.tail<8>() = observation.head<8>();
+    Scene sc = sideView(q, 100.0);
+    sc.frameVelocity = Eigen::Vector2d(observation(8), 0.0);
+    sc.frameTimeStep = options_.timeStep;
+    return sc;
+  }
+
+  int maxEpisodeSteps() const { return options_.maxEpisodeSteps; }
+  int elapsedSteps() const { return steps_; }
+  std::string_view name() const { return kName; }
+  const CheetahOptions& options() const { return options_; }
+
+ private:
+  //! Side view at q: arena x +- 1.5 m around the base, ground line x +- `ground` m.
+  Scene sideView(const Vec& q, double ground) const {
     Scene sc;
-    sc.lower = Eigen::Vector2d(q_(0) - 1.5, -0.2);
-    sc.upper = Eigen::Vector2d(q_(0) + 1.5, 1.3);
-    sc.walls.push_back({Eigen::Vector2d(q_(0) - 1.5, 0.0), Eigen::Vector2d(q_(0) + 1.5, 0.0), 0.01, "ground"});
-    const auto pts = contactPoints(q_);
+    sc.lower = Eigen::Vector2d(q(0) - 1.5, -0.2);
+    sc.upper = Eigen::Vector2d(q(0) + 1.5, 1.3);
+    sc.walls.push_back({Eigen::Vector2d(q(0) - ground, 0.0), Eigen::Vector2d(q(0) + ground, 0.0), 0.01, "ground"});
+    const auto pts = contactPoints(q);
     sc.links.push_back({pts[0], pts[4], 2 * options_.contactRadius, "torso"});
     const char* names[6] = {"back_thigh", "back_shin", "back_foot", "front_thigh", "front_shin", "front_foot"};
     for (int leg = 0; leg < 2; ++leg)
@@ -326,12 +360,6 @@ class Cheetah {
     return sc;
   }
 
-  int maxEpisodeSteps() const { return options_.maxEpisodeSteps; }
-  int elapsedSteps() const { return steps_; }
-  std::string_view name() const { return kName; }
-  const CheetahOptions& options() const { return options_; }
-
- private:
   //! Contact point c: (body it is fixed on, world position).
   std::pair<int, Eigen::Vector2d> contactPoint(const Tree::Frames& f, int c) const {
     const int leg = c / 4, k = c % 4;  // k: 0 hip, 1 knee, 2 ankle, 3 toe

@@ -176,7 +176,11 @@ struct SceneSegment {
 /**
  * A drawable description of the current state, in metres in the plane.  Human teachers draw it;
  * they must be able to hide the goal (`withoutGoal()`), because a person labelling for an unknown
- * task must judge the behaviour, not read the answer off the screen.
+ * task must judge the behaviour, not read the answer off the screen.  An environment may also
+ * offer `std::optional<Scene> sceneFromObservation(const Eigen::VectorXd& observation) const`:
+ * what a person can be shown of a step given only its observation (never the goal; std::nullopt
+ * for an observation it cannot draw).  Teachers draw replayed segments that way
+ * (teacher/render.hpp).
  */
 struct Scene {
   Eigen::Vector2d lower = Eigen::Vector2d::Constant(-1.0);  //!< lower-left corner of the arena
@@ -185,6 +189,15 @@ struct Scene {
   std::vector<SceneSegment> links;                          //!< arm links, base to tip
   std::vector<SceneSegment> walls;                          //!< static obstacles
   std::optional<SceneCircle> goal;                          //!< the goal, unless hidden
+  /**
+   * Velocity (m/s) of this scene's frame in the world, for a view that follows a body whose
+   * position the observation leaves out (the cheetah's x): zero means the frame is the world.
+   * segmentScenes() (teacher/render.hpp) integrates it over a segment with the trapezoid rule,
+   * \f$ \Delta_t = \Delta_{t-1} + \tfrac{h}{2} (v_{t-1} + v_t) \f$, h = frameTimeStep, and
+   * shifts step t by Delta_t, so that the steps of one segment share one world frame.
+   */
+  Eigen::Vector2d frameVelocity = Eigen::Vector2d::Zero();
+  double frameTimeStep = 0.0;  //!< seconds between consecutive steps (used with frameVelocity)
 
   //! A copy with the goal removed.
   Scene withoutGoal() const {

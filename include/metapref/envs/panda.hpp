@@ -346,6 +346,27 @@ class PandaArm {
     sc.bodies.push_back({pts.back(), 0.01, "fingertip"});
   }
 
+  /**
+   * What a person is shown of a step known only by its flange position e (the Panda tasks'
+   * sceneFromObservation): the table from above (arena (-0.2, -0.6) .. (1.1, 0.6) as scene()),
+   * the workspace box as four walls, the robot's base as a 10 cm square (a thick wall at the
+   * origin), and the end effector as the only body, at exactly
+   * (ex, ey), its radius growing with its height like a hand seen from above,
+   * r = 0.02 + 0.05 ez (m).  The arm itself is left out: its joints are not observed, and an
+   * IK pose would be a guess (the arm is redundant; its pose depends on the path it took).
+   */
+  Scene tableView(const Eigen::Vector3d& e) const {
+    Scene sc;
+    sc.lower = Eigen::Vector2d(-0.2, -0.6);
+    sc.upper = Eigen::Vector2d(1.1, 0.6);
+    const Eigen::Vector2d lo = options_.workspaceLow.head<2>(), hi = options_.workspaceHigh.head<2>();
+    const Eigen::Vector2d c[4] = {lo, Eigen::Vector2d(hi.x(), lo.y()), hi, Eigen::Vector2d(lo.x(), hi.y())};
+    for (int k = 0; k < 4; ++k) sc.walls.push_back({c[k], c[(k + 1) % 4], 0.004, "workspace"});
+    sc.walls.push_back({Eigen::Vector2d(-0.05, 0.0), Eigen::Vector2d(0.05, 0.0), 0.1, "base"});
+    sc.bodies.push_back({Eigen::Vector2d(e.x(), e.y()), 0.02 + 0.05 * std::max(0.0, e.z()), "end_effector"});
+    return sc;
+  }
+
  private:
   PandaArmOptions options_;
   Eigen::Matrix3d rotation_ = Eigen::Matrix3d::Identity();

@@ -46,6 +46,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <string_view>
 
 #include <Eigen/Core>
@@ -213,12 +214,22 @@ class PandaPush {
     sc.lower = Eigen::Vector2d(-0.2, -0.6);
     sc.upper = Eigen::Vector2d(1.1, 0.6);
     arm_.drawTopDown(sc);
-    const double h = options_.blockHalfSize;
-    sc.bodies.push_back({block_, h, "block"});
-    const Eigen::Vector2d c[4] = {block_ + Eigen::Vector2d(-h, -h), block_ + Eigen::Vector2d(h, -h),
-                                  block_ + Eigen::Vector2d(h, h), block_ + Eigen::Vector2d(-h, h)};
-    for (int k = 0; k < 4; ++k) sc.links.push_back({c[k], c[(k + 1) % 4], 0.004, "block_edge"});
+    sc.bodies.push_back({block_, options_.blockHalfSize, "block"});
+    drawBlockEdges(block_, sc);
     sc.goal = SceneCircle{goal_, options_.successRadius, "goal"};
+    return sc;
+  }
+
+  /**
+   * The table seen from above for an observation (e, bx, by) (5 finite numbers, else
+   * std::nullopt): PandaArm::tableView(e) - the workspace box and the end effector (its
+   * radius shows its height) - and the block as the four edges of its square
+   * (links named "block_edge").  Never the goal.
+   */
+  std::optional<Scene> sceneFromObservation(const Eigen::VectorXd& observation) const {
+    if (observation.size() != observationDim() || !observation.allFinite()) return std::nullopt;
+    Scene sc = arm_.tableView(observation.head<3>());
+    drawBlockEdges(observation.tail<2>(), sc);
     return sc;
   }
 
@@ -322,6 +333,13 @@ class PandaPush {
   const PandaPushOptions& options() const { return options_; }
 
  private:
+  //! The block's square at centre b as four thin links.
+  void drawBlockEdges(const Eigen::Vector2d& b, Scene& sc) const {
+    const double h = options_.blockHalfSize;
+    const Eigen::Vector2d c[4] = {b + Eigen::Vector2d(-h, -h), b + Eigen::Vector2d(h, -h), b + Eigen::Vector2d(h, h),
+                                  b + Eigen::Vector2d(-h, h)};
+    for (int k = 0; k < 4; ++k) sc.links.push_back({c[k], c[(k + 1) % 4], 0.004, "block_edge"});
+  }
   std::pair<Eigen::Vector2d, double> overlap(const Eigen::Vector2d& f) const { return overlapOf(block_, f, options_); }
   void sweep(const Eigen::Vector3d& from, const Eigen::Vector3d& to) { pushBlock(block_, from, to, options_); }
 

@@ -23,6 +23,7 @@
 #define METAPREF_ENVS_PANDA_REACH_HPP
 
 #include <limits>
+#include <optional>
 #include <string_view>
 
 #include <Eigen/Core>
@@ -145,6 +146,16 @@ class PandaReach {
     arm_.drawTopDown(sc);
     sc.goal = SceneCircle{goal_.head<2>(), options_.successRadius, "goal"};
     return sc;
+  }
+
+  /**
+   * The table seen from above for an observation e (3 finite numbers, else std::nullopt):
+   * PandaArm::tableView(e) - the workspace box and the end effector (its
+   * radius shows its height).  Never the goal.
+   */
+  std::optional<Scene> sceneFromObservation(const Eigen::VectorXd& observation) const {
+    if (observation.size() != observationDim() || !observation.allFinite()) return std::nullopt;
+    return arm_.tableView(observation.head<3>());
   }
 
   //! a = clip((g - e) / 0.05, -1, 1) for the target's goal.

@@ -3,25 +3,45 @@
  * @brief What a person sees of a segment: scenes rebuilt from observations, and text plots.
  *        MIT License.
  *
- * Replay buffers keep observations, not scenes.  For the built-in planar tasks whose state is
- * (observation, step counter) - the point masses (x, y, vx, vy) and the reacher (q1, q2, qd1,
- * qd2) - the observation pins the state down, so `sceneFunction(env)` rebuilds each step's scene
- * with env.setState([obs, 0]).scene().withoutGoal().  For any other environment (the cheetah
- * and the Panda tasks keep positions that their observation leaves out) it returns no scene, and
- * the teachers show a message instead of a drawing.  The goal is always removed: a person
- * labelling for an unknown task judges the behaviour and never reads the answer off the screen.
+ * Replay buffers keep observations, not scenes, so `sceneFunction(env)` rebuilds each step's
+ * scene from its observation, by one of two routes:
+ *  - an environment with the optional member (concept SceneFromObservation)
+ *    `std::optional<Scene> sceneFromObservation(const Eigen::VectorXd& observation) const` is
+ *    asked directly.  The cheetah draws its exact pose (side view, base x = 0, the ground line)
+ *    and, since x is not observed, gives the scene's frame the observed forward velocity; the
+ *    Panda tasks draw the table from above (the workspace box as walls, the end effector at the
+ *    observed position, its radius growing with its height, and for the push task the block's
+ *    5 cm square as four links; no arm, whose joints are not observed).  AnyEnvironment
+ *    forwards the member (hasSceneFromObservation() says whether the wrapped environment has
+ *    it);
+ *  - otherwise, when the environment's state is (observation, step counter) - the point masses
+ *    (x, y, vx, vy) and the reacher (q1, q2, qd1, qd2) - the observation pins the state down and
+ *    the scene is env.setState([obs, 0]).scene().
+ * Any other environment gets no scene, and the teachers show a message instead of a drawing.
+ * The goal is always removed: a person labelling for an unknown task judges the behaviour and
+ * never reads the answer off the screen.
  *
- * `textPlot()` draws the scenes of one segment in a character grid (top-down for point masses,
- * the arm pose sequence for arms; a lone body that moves less than 15% of the arena is shown
- * magnified around its path, marked "zoom xN" in the top-left corner):
+ * `segmentScenes()` places the steps of one segment in one frame: scenes whose frame moves
+ * (Scene::frameVelocity, the cheetah's unobserved x) are shifted by the velocity integrated
+ * with the trapezoid rule from the segment's first step, and every step then gets the union of
+ * their arenas.  So the drawn forward progress is an estimate (the velocity is sampled once per
+ * control step: in tests/test_teacher.cpp it stays within 3% of the true x over 20 steps at
+ * about 1.4 m/s), while every pose is exact, and a faster cheetah visibly covers more ground.
+ *
+ * `textPlot()` draws the scenes of one segment in a character grid (top-down for the point
+ * masses and the Panda, the pose sequence for the reacher and the cheetah; a lone body that
+ * moves less than 15% of the arena is shown magnified around its path, marked "zoom xN" in the
+ * top-left corner):
  *   `#` walls, `.` the path of the first body, `S` / `E` its first and last position,
  *   `a`..`d` the links at four times through the segment (`d` the last), `o` bodies at the end.
+ * Walls and links are clipped to the view (the cheetah's ground line is long).
  */
 #ifndef METAPREF_TEACHER_RENDER_HPP
 #define METAPREF_TEACHER_RENDER_HPP
 
 #include <algorithm>
 #include <cmath>
+#include <concepts>
 #include <functional>
 #include <optional>
 #include <sstream>
@@ -41,12 +61,39 @@ namespace metapref {
 using SceneFunction = std::function<std::optional<Scene>(const Eigen::VectorXd& observation)>;
 
 /**
- * A SceneFunction for `env` (copied): rebuilds the scene when the environment's state is the
- * observation plus a step counter, and returns std::nullopt otherwise (or when the observation
- * is not a valid state).  Goals are stripped.
+ * An environment that can describe a step from its observation alone (see the file comment):
+ * std::nullopt for an observation it cannot draw, never the goal.
+ */
+template <class E>
+concept SceneFromObservation = requires(const E& env, const Eigen::VectorXd& observation) {
+  { env.sceneFromObservation(observation) } -> std::same_as<std::optional<Scene>>;
+};
+
+/**
+ * A SceneFunction for `env` (copied): env.sceneFromObservation(obs) when the environment offers
+ * it, else a rebuild through setState when the environment's state is the observation plus a
+ * step counter, else std::nullopt (also for an observation that is not a valid state).  Goals
+ * are stripped.
  */
 template <Environment Env>
 SceneFunction sceneFunction(const Env& env) {
+  if constexpr (SceneFromObservation<Env>) {
+    bool offered = true;
+    if constexpr (requires { { env.hasSceneFromObservation() } -> std::convertible_to<bool>; })
+      offered = env.hasSceneFromObservation();
+    if (offered) {
+      return [copy = env](const Eigen::VectorXd& obs) -> std::optional<Scene> {
+        std::optional<Scene> s;
+        try {
+          s = copy.sceneFromObservation(obs);
+        } catch (const Error&) {
+          return std::nullopt;
+        }
+        if (s) s->goal.reset();
+        return s;
+      };
+    }
+  }
   const bool rebuildable = env.state().size() == env.observationDim() + 1;
   return [copy = env, rebuildable](const Eigen::VectorXd& obs) mutable -> std::optional<Scene> {
     if (!rebuildable || obs.size() != copy.observationDim()) return std::nullopt;
@@ -66,19 +113,93 @@ inline SceneFunction noScenes() {
   return [](const Eigen::VectorXd&) -> std::optional<Scene> { return std::nullopt; };
 }
 
+namespace detail {
+
+//! Translates everything drawn in `s` (arena, bodies, links, walls, goal) by `d`.
+inline void translateScene(Scene& s, const Eigen::Vector2d& d) {
+  s.lower += d;
+  s.upper += d;
+  for (SceneCircle& b : s.bodies) b.center += d;
+  for (SceneSegment& l : s.links) {
+    l.from += d;
+    l.to += d;
+  }
+  for (SceneSegment& w : s.walls) {
+    w.from += d;
+    w.to += d;
+  }
+  if (s.goal) s.goal->center += d;
+}
+
 /**
- * The scenes of every step of `segment`, goals removed; empty when any step has no scene (or
- * `scenes` is empty).
+ * Clips the segment a-b to the box [lo, hi] (Liang-Barsky); false when nothing of it is inside.
+ * A segment inside the box is returned unchanged.
+ */
+inline bool clipSegment(Eigen::Vector2d& a, Eigen::Vector2d& b, const Eigen::Vector2d& lo, const Eigen::Vector2d& hi) {
+  if ((a.array() >= lo.array()).all() && (a.array() <= hi.array()).all() && (b.array() >= lo.array()).all() &&
+      (b.array() <= hi.array()).all())
+    return true;
+  double t0 = 0.0, t1 = 1.0;
+  const Eigen::Vector2d d = b - a;
+  for (int i = 0; i < 2; ++i) {
+    // lo_i <= a_i + t d_i <= hi_i
+    const double p[2] = {-d(i), d(i)}, q[2] = {a(i) - lo(i), hi(i) - a(i)};
+    for (int k = 0; k < 2; ++k) {
+      if (p[k] == 0.0) {
+        if (q[k] < 0.0) return false;
+        continue;
+      }
+      const double r = q[k] / p[k];
+      if (p[k] < 0.0)
+        t0 = std::max(t0, r);
+      else
+        t1 = std::min(t1, r);
+    }
+  }
+  if (!(t0 <= t1)) return false;
+  const Eigen::Vector2d a0 = a;
+  a = a0 + t0 * d;
+  b = a0 + t1 * d;
+  return true;
+}
+
+}  // namespace detail
+
+/**
+ * The scenes of every step of `segment`, goals removed, placed in one frame (see the file
+ * comment: moving frames are integrated, the arenas united); empty when any step has no scene
+ * (or `scenes` is empty).
  */
 inline std::vector<Scene> segmentScenes(const Segment& segment, const SceneFunction& scenes) {
   std::vector<Scene> out;
   if (!scenes) return out;
   out.reserve(static_cast<std::size_t>(segment.length()));
+  bool moving = false;
   for (Eigen::Index t = 0; t < segment.length(); ++t) {
     std::optional<Scene> s = scenes(segment.observations.row(t).transpose());
     if (!s) return {};
     s->goal.reset();
+    moving = moving || !s->frameVelocity.isZero(0.0);
     out.push_back(std::move(*s));
+  }
+  if (!moving) return out;
+  // Delta_t = Delta_{t-1} + h/2 (v_{t-1} + v_t), Delta_0 = 0.
+  Eigen::Vector2d offset = Eigen::Vector2d::Zero(), previous = out.front().frameVelocity;
+  Eigen::Vector2d lo = out.front().lower, hi = out.front().upper;
+  for (std::size_t t = 0; t < out.size(); ++t) {
+    Scene& s = out[t];
+    const Eigen::Vector2d v = s.frameVelocity;
+    if (t > 0) offset += 0.5 * s.frameTimeStep * (previous + v);
+    if (!offset.allFinite()) return {};
+    previous = v;
+    detail::translateScene(s, offset);
+    s.frameVelocity.setZero();  // now drawn in the segment's world frame
+    lo = lo.cwiseMin(s.lower);
+    hi = hi.cwiseMax(s.upper);
+  }
+  for (Scene& s : out) {
+    s.lower = lo;
+    s.upper = hi;
   }
   return out;
 }
@@ -131,7 +252,8 @@ inline std::vector<std::string> textPlot(const std::vector<Scene>& scenes, int w
     const int row = std::clamp(height - 1 - static_cast<int>(std::floor(fy * height)), 0, height - 1);
     grid[static_cast<std::size_t>(row)][static_cast<std::size_t>(col)] = c;
   };
-  auto line = [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b, char c) {
+  auto line = [&](Eigen::Vector2d a, Eigen::Vector2d b, char c) {
+    if (!detail::clipSegment(a, b, lo, hi)) return;
     const int n = 2 * std::max(width, height);
     for (int i = 0; i <= n; ++i) put(a + (b - a) * (static_cast<double>(i) / n), c);
   };

@@ -152,7 +152,7 @@ class TerminalTeacher {
     if (options_.budget > 0) *out_ << " of " << options_.budget;
     *out_ << " in total\n"
           << sideBySide(left, right)
-          << "S start  E end  . path  a-d arm over time  o bodies  # walls\n"
+          << "S start  E end  . path  a-d poses over time  o bodies  # walls\n"
           << "Which is better?  [1] left  [2] right  [=] about equal  [s] can't tell  [q] stop feedback\n"
           << std::flush;
   }

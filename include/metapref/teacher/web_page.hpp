@@ -4,7 +4,8 @@
  *        MIT License.
  *
  * The page long-polls `/api/state`, draws both segments as looping SVG animations (walls,
- * the path so far, links, bodies: the server sends nothing else), and posts answers to
+ * the path so far, links, bodies: the server sends nothing else; a lone body that moves little
+ * also gets a magnified inset), and posts answers to
  * `/api/answer`.  Keys: 1 or ArrowLeft (left is better), 2 or ArrowRight (right is better),
  * = (about equal), s (can't tell: skip).  Between sessions it plots the learning curve.
  * It takes the access token from its own `?token=` and sends it as X-Metapref-Token.
@@ -117,11 +118,12 @@ function setupScene(svgId, d) {
   const start = el("circle", {r: s * 0.012, fill: "none", stroke: "#e08a2a", "stroke-width": s * 0.004}, g);
   const links = el("g", {}, g), bodies = el("g", {}, g);
   if (d.frames[0].bodies.length) { start.setAttribute("cx", d.frames[0].bodies[0][0]); start.setAttribute("cy", d.frames[0].bodies[0][1]); }
-  // A magnified inset when the first body moves little, in the corner farthest from it.
+  // A magnified inset when a lone body (no links: as the text plot's zoom) moves little, in the
+  // corner farthest from it.  Poses (arms, the cheetah, the block) are drawn full size.
   let inset = null;
   const xs = [], ys = [];
   for (const f of d.frames) if (f.bodies.length) { xs.push(f.bodies[0][0]); ys.push(f.bodies[0][1]); }
-  if (xs.length) {
+  if (xs.length && !d.frames.some(f => f.links.length)) {
     const ext = Math.max(Math.max(...xs) - Math.min(...xs), Math.max(...ys) - Math.min(...ys), s * 1e-4);
     if (ext < 0.15 * s) {
       const size = 0.34 * s, k = Math.min(size * 0.7 / ext, 500);
