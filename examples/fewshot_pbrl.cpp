@@ -102,6 +102,7 @@ struct Args {
   std::int64_t steps = 0;         // (family)
   std::int64_t warmup = 0;        // (family)
   std::int64_t firstSession = -1;
+  std::int64_t preExplore = 0;     // PEBBLE's state-entropy steps after the warm-up
   std::vector<double> goal;
   std::string teacher = "oracle";
   std::string sampler = "disagreement";
@@ -364,6 +365,7 @@ nlohmann::json runArguments(const Args& a, const metapref::Task& goal, std::opti
   j["steps"] = a.steps;
   j["warmup"] = a.warmup;
   j["first_session"] = a.firstSession;
+  j["pre_explore"] = a.preExplore;
   j["teacher"] = a.teacher;
   j["sampler"] = a.sampler;
   j["uniform_queries"] = a.uniformQueries;
@@ -454,6 +456,8 @@ metapref::RunSummary runTrainer(const Args& a, metapref::AnyEnvironment env, std
   o.totalSteps = a.steps;
   o.warmupSteps = a.warmup;
   o.firstSessionAt = a.firstSession;
+  o.preExplorationSteps = a.preExplore;
+  o.method = a.method;  // recorded in checkpoint.bin: pebble and init share an updater type
   o.sessionEvery = a.sessionEvery;
   o.perSession = a.perSession;
   o.budget = a.method == "sac" ? 0 : a.queries;
@@ -490,6 +494,9 @@ int run(Args a) {
   checkGoal(a, goal, family, env);
   const bool usesModel = a.method != "sac";
   const bool needsCheckpoint = a.method == "fewshot" || a.method == "init";
+  if (a.warmup + a.preExplore >= a.steps)
+    throw BadArgument("--pre-explore: expected --warmup + --pre-explore < --steps = " + std::to_string(a.steps) +
+                      ", got " + std::to_string(a.warmup) + " + " + std::to_string(a.preExplore));
   if (a.firstSession >= a.steps)
     throw BadArgument("--first-session: expected < --steps = " + std::to_string(a.steps) + ", got " +
                       std::to_string(a.firstSession));
@@ -644,7 +651,12 @@ int main(int argc, char** argv) {
                  "random-action steps before the agent acts and learns; " +
                      perFamily([](const FamilyDefaults& d) { return std::to_string(d.warmupSteps); }))
       ->check(atLeast(0));
-  app.add_option("--first-session", a.firstSession, "step of the first session (-1: the end of the warm-up)")
+  app.add_option("--pre-explore", a.preExplore,
+                 "PEBBLE's unsupervised pre-exploration: steps after the warm-up on the k-NN state-entropy reward, "
+                 "then a critic reset (0: off, as in the authors' configs; B-Pref uses 9000)")
+      ->capture_default_str()->check(atLeast(0));
+  app.add_option("--first-session", a.firstSession,
+                 "step of the first session (-1: the end of the warm-up and the pre-exploration)")
       ->capture_default_str()->check(atLeast(-1));
   app.add_option("--teacher", a.teacher,
                  "oracle (scripted, 0.99-discounted) or a B-Pref preset: mistake, noisy, skip, myopic, equal")

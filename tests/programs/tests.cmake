@@ -59,6 +59,8 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
                 --env panda_push --method pebble --goal 0.8,0.1)
   _metapref_bad(panda_push_goal_arity "--goal: expected 2 numbers for panda_push, got 3" --env panda_push
                 --method pebble --goal 0.35,0.3,0.1)
+  _metapref_bad(pre_explore_too_long "--pre-explore: expected --warmup \\+ --pre-explore < --steps = 1000, got 500 \\+ 600"
+                --method pebble --steps 1000 --warmup 500 --pre-explore 600)
   _metapref_bad(no_checkpoint "--pretrained: required by --method fewshot" --method fewshot)
   _metapref_bad(missing_checkpoint "--pretrained: no such file" --method init --pretrained ${_pw}/nowhere.ckpt)
   _metapref_bad(damaged_checkpoint "--pretrained: .*bad magic" --method fewshot
