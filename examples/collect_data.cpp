@@ -37,7 +37,10 @@
 #include <metapref/env.hpp>
 #include <metapref/teacher.hpp>
 
+#include "program_support.hpp"
+
 namespace {
+using namespace program;
 
 // Fields marked (family) take their default from the family's FamilyDefaults unless given.
 struct Args {
@@ -69,29 +72,6 @@ void applyFamilyDefaults(Args& a, const CLI::App& app, const metapref::FamilyDef
   if (unset("--noise")) a.noise = d.actionNoise;
   if (unset("--sac-warmup")) a.sacWarmup = d.sacWarmupSteps;
   if (unset("--sac-hidden")) a.sacHidden = d.sacHidden;
-}
-
-//! "default per --env: 10 (point_mass, reacher); 25 (...)" for --help.
-template <class F>
-std::string perFamily(F value) {
-  const metapref::EnvironmentRegistry r = metapref::EnvironmentRegistry::builtin();
-  std::vector<std::pair<std::string, std::string>> groups;  // value, names
-  for (const std::string& n : r.names()) {
-    const std::string v = value(r.defaults(n));
-    auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& g) { return g.first == v; });
-    if (it == groups.end()) groups.emplace_back(v, n);
-    else it->second += ", " + n;
-  }
-  std::string s = "default per --env: ";
-  for (std::size_t i = 0; i < groups.size(); ++i)
-    s += (i ? "; " : "") + groups[i].first + " (" + groups[i].second + ")";
-  return s;
-}
-
-std::string num(double v) {
-  std::ostringstream os;
-  os << v;
-  return os.str();
 }
 
 std::string humanBytes(std::uintmax_t n) {
@@ -128,7 +108,7 @@ int run(const Args& a) {
   co.validate();
   if (!sac && (a.mix[1] > 0 || a.mix[2] > 0) && !env.hasScriptedAction())
     detail::fail("--mix", a.env + " has no scripted expert; scripted and cross-task weights",
-                 "0,0 (or --data sac)", num(a.mix[1]) + "," + num(a.mix[2]));
+                 "0,0 (or --data sac)", numText(a.mix[1]) + "," + numText(a.mix[2]));
   SacDataOptions so;
   so.stepsPerTask = a.stepsPerTask;
   so.warmupSteps = a.sacWarmup;
@@ -241,27 +221,27 @@ int main(int argc, char** argv) {
                      }))
       ->check(CLI::IsMember({"behaviour", "sac"}));
   app.add_option("--steps-per-task", a.stepsPerTask,
-                 "transitions per task; " + perFamily([](const FamilyDefaults& d) { return num(double(d.stepsPerTask)); }))
+                 "transitions per task; " + perFamily([](const FamilyDefaults& d) { return numText(double(d.stepsPerTask)); }))
       ->check(CLI::Range(std::int64_t{1}, std::int64_t{1} << 32));
   app.add_option("--comparisons-per-task", a.comparisonsPerTask,
                  "labelled pairs per task; " +
-                     perFamily([](const FamilyDefaults& d) { return num(double(d.comparisonsPerTask)); }))
+                     perFamily([](const FamilyDefaults& d) { return numText(double(d.comparisonsPerTask)); }))
       ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 32));
   app.add_option("--segment-length", a.segmentLength,
-                 "steps per segment; " + perFamily([](const FamilyDefaults& d) { return num(d.segmentLength); }))
+                 "steps per segment; " + perFamily([](const FamilyDefaults& d) { return numText(d.segmentLength); }))
       ->check(CLI::Range(1, 100000));
   app.add_option("--mix", a.mix,
                  "behaviour weights uniform,scripted,cross-task; " + perFamily([](const FamilyDefaults& d) {
-                   return num(d.uniformWeight) + "," + num(d.scriptedWeight) + "," + num(d.crossTaskWeight);
+                   return numText(d.uniformWeight) + "," + numText(d.scriptedWeight) + "," + numText(d.crossTaskWeight);
                  }))
       ->delimiter(',')->expected(3)->check(CLI::Range(0.0, 1e6));
   app.add_option("--noise", a.noise,
                  "Gaussian action noise of scripted/cross-task episodes; " +
-                     perFamily([](const FamilyDefaults& d) { return num(d.actionNoise); }))
+                     perFamily([](const FamilyDefaults& d) { return numText(d.actionNoise); }))
       ->check(CLI::Range(0.0, 1e6));
   app.add_option("--sac-warmup", a.sacWarmup,
                  "--data sac: random steps before each agent learns; " +
-                     perFamily([](const FamilyDefaults& d) { return num(double(d.sacWarmupSteps)); }))
+                     perFamily([](const FamilyDefaults& d) { return numText(double(d.sacWarmupSteps)); }))
       ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 32));
   app.add_option("--sac-hidden", a.sacHidden,
                  "--data sac: the agents' hidden widths; " + perFamily([](const FamilyDefaults& d) {

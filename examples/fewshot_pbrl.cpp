@@ -84,7 +84,10 @@
 #include <metapref/teacher/web.hpp>
 #endif
 
+#include "program_support.hpp"
+
 namespace {
+using namespace program;
 
 using Model = metapref::RewardModel<>;
 using FewShot = metapref::FewShotAdapter<Model>;
@@ -141,73 +144,6 @@ void applyFamilyDefaults(Args& a, const CLI::App& app, const metapref::FamilyDef
   if (unset("--sac-hidden")) a.sacHidden = d.sacHidden;
   if (unset("--reward-scale")) a.rewardScale = d.rewardScale;
   if (unset("--reward-shift")) a.rewardShift = d.rewardShift;
-}
-
-std::string numText(double v) {
-  std::ostringstream os;
-  os << v;
-  return os.str();
-}
-
-/**
- * "default per --env: 10 (point_mass, reacher); 25 (cheetah_velocity, ...)": a
- * family-dependent default for --help, grouping the families that share a value.
- */
-template <class F>
-std::string perFamily(F value) {
-  const metapref::EnvironmentRegistry r = metapref::EnvironmentRegistry::builtin();
-  std::vector<std::pair<std::string, std::string>> groups;  // value, names
-  for (const std::string& n : r.names()) {
-    const std::string v = value(r.defaults(n));
-    auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& g) { return g.first == v; });
-    if (it == groups.end()) groups.emplace_back(v, n);
-    else it->second += ", " + n;
-  }
-  std::string s = "default per --env: ";
-  for (std::size_t i = 0; i < groups.size(); ++i)
-    s += (i ? "; " : "") + groups[i].first + " (" + groups[i].second + ")";
-  return s;
-}
-
-//! "cheetah_velocity 500, panda_push 300, ...": the built-in environments' own episode lengths.
-std::string episodeLengths() {
-  const metapref::EnvironmentRegistry r = metapref::EnvironmentRegistry::builtin();
-  std::string s;
-  for (const std::string& n : r.names())
-    s += (s.empty() ? "" : ", ") + n + " " + std::to_string(r.make(n).maxEpisodeSteps());
-  return s;
-}
-
-//! A bad argument: printed as one line, exit code 2.
-struct BadArgument : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
-
-std::string oneLine(std::string s) {
-  for (char& c : s)
-    if (c == '\n' || c == '\r') c = ' ';
-  return s;
-}
-
-std::string fixed(double v, int digits) {
-  std::ostringstream os;
-  os.setf(std::ios::fixed);
-  os.precision(digits);
-  os << v;
-  return os.str();
-}
-
-//! Integer flags at least `lo`: "expected >= lo, got V" (CLI11's ranges print the type's limits).
-CLI::Validator atLeast(std::int64_t lo) {
-  return CLI::Validator(
-      [lo](std::string& s) -> std::string {
-        std::int64_t v = 0;
-        const auto r = std::from_chars(s.data(), s.data() + s.size(), v);
-        if (r.ec != std::errc() || r.ptr != s.data() + s.size()) return "expected an integer, got " + s;
-        if (v < lo) return "expected >= " + std::to_string(lo) + ", got " + s;
-        return {};
-      },
-      ">=" + std::to_string(lo));
 }
 
 // ---- teachers and samplers chosen at run time (one trainer instantiation per updater) ----

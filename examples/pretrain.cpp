@@ -65,7 +65,10 @@
 #include <metapref/meta.hpp>
 #include <metapref/teacher.hpp>
 
+#include "program_support.hpp"
+
 namespace {
+using namespace program;
 
 using Model = metapref::RewardModel<>;
 using Learner = metapref::Maml<metapref::SecondOrder, metapref::PerTensorLr>;
@@ -126,60 +129,12 @@ std::string listText(const std::vector<Eigen::Index>& v, char sep = 'x') {
   return s;
 }
 
-/**
- * "per --env: 10 (point_mass, reacher), 25 (cheetah_velocity, ...)": a family-dependent default
- * for --help, grouping the families that share a value.
- */
-template <class F>
-std::string perFamily(F value) {
-  const metapref::EnvironmentRegistry r = metapref::EnvironmentRegistry::builtin();
-  std::vector<std::pair<std::string, std::string>> groups;  // value, names
-  for (const std::string& n : r.names()) {
-    const std::string v = value(r.defaults(n));
-    auto it = std::find_if(groups.begin(), groups.end(), [&](const auto& g) { return g.first == v; });
-    if (it == groups.end()) groups.emplace_back(v, n);
-    else it->second += ", " + n;
-  }
-  std::string s = "default per --env: ";
-  for (std::size_t i = 0; i < groups.size(); ++i)
-    s += (i ? "; " : "") + groups[i].first + " (" + groups[i].second + ")";
-  return s;
-}
-
-//! A bad argument: printed as one line, exit code 2.
-struct BadArgument : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
-
-std::string oneLine(std::string s) {
-  for (char& c : s)
-    if (c == '\n' || c == '\r') c = ' ';
-  return s;
-}
-
-std::string fixed(double v, int digits) {
-  std::ostringstream os;
-  os.setf(std::ios::fixed);
-  os.precision(digits);
-  os << v;
-  return os.str();
-}
-
 // Moves the comparisons of tasks [first, first + count) into a TaskSet (no second copy).
 metapref::TaskSet taskSet(std::vector<std::vector<metapref::Comparison>>& comparisons, std::size_t first,
                           std::size_t count, const std::vector<metapref::Task>& tasks) {
   metapref::TaskSet set;
   for (std::size_t k = first; k < first + count; ++k) set.add(tasks[k].toString(), std::move(comparisons[k]));
   return set;
-}
-
-//! "cheetah_velocity 500, panda_push 300, ...": the built-in environments' own episode lengths.
-std::string episodeLengths() {
-  const metapref::EnvironmentRegistry r = metapref::EnvironmentRegistry::builtin();
-  std::string s;
-  for (const std::string& n : r.names())
-    s += (s.empty() ? "" : ", ") + n + " " + std::to_string(r.make(n).maxEpisodeSteps());
-  return s;
 }
 
 // Progress on stderr: one line per validation; on a terminal also a carriage-return line.
