@@ -263,25 +263,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::IsMember(teachers));
   app.add_option("--threads", a.threads, "tasks collected in parallel")
       ->capture_default_str()->check(CLI::Range(1, 256));
-  try {
-    app.parse(argc, argv);
-    applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env));
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    std::string msg = e.what();
-    for (char& c : msg)
-      if (c == '\n') c = ' ';
-    std::cerr << "collect_data: " << msg << " (see --help)\n";
-    return 2;
-  }
-  try {
-    return run(a);
-  } catch (const metapref::InvalidArgument& e) {
-    std::cerr << "collect_data: " << e.what() << "\n";
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "collect_data: " << e.what() << "\n";
-    return 1;
-  }
+  return program::parseAndRun(
+      "collect_data", app, argc, argv,
+      [&] { applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env)); },
+      [&] { return run(a); });
 }

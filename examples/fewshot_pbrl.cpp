@@ -651,25 +651,8 @@ int main(int argc, char** argv) {
   app.add_option("--reward-mode", a.rewardMode, "on-batch (the authors') or relabel (B-Pref's)")
       ->capture_default_str()->check(CLI::IsMember({"on-batch", "relabel"}));
   app.add_option("--stop-at-step", a.stopAtStep, "")->group("");  // hidden: stop as if killed (tests)
-  try {
-    app.parse(argc, argv);
-    applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env));
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    std::cerr << "fewshot_pbrl: " << oneLine(e.what()) << " (see --help)\n";
-    return 2;
-  }
-  try {
-    return run(a);
-  } catch (const BadArgument& e) {
-    std::cerr << "fewshot_pbrl: " << oneLine(e.what()) << "\n";
-    return 2;
-  } catch (const metapref::InvalidArgument& e) {
-    std::cerr << "fewshot_pbrl: " << oneLine(e.what()) << "\n";
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "fewshot_pbrl: " << oneLine(e.what()) << "\n";
-    return 1;
-  }
+  return program::parseAndRun(
+      "fewshot_pbrl", app, argc, argv,
+      [&] { applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env)); },
+      [&] { return run(a); });
 }

@@ -469,25 +469,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1 << 20));
   app.add_option("--threads", a.threads, "worker threads (results do not depend on it)")
       ->capture_default_str()->check(CLI::Range(1, 256));
-  try {
-    app.parse(argc, argv);
-    applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env));
-  } catch (const CLI::CallForHelp& e) {
-    return app.exit(e);
-  } catch (const CLI::ParseError& e) {
-    std::cerr << "pretrain: " << oneLine(e.what()) << " (see --help)\n";
-    return 2;
-  }
-  try {
-    return run(a);
-  } catch (const BadArgument& e) {
-    std::cerr << "pretrain: " << oneLine(e.what()) << "\n";
-    return 2;
-  } catch (const metapref::InvalidArgument& e) {
-    std::cerr << "pretrain: " << oneLine(e.what()) << "\n";
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "pretrain: " << oneLine(e.what()) << "\n";
-    return 1;
-  }
+  return program::parseAndRun(
+      "pretrain", app, argc, argv,
+      [&] { applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env)); },
+      [&] { return run(a); });
 }

@@ -10,6 +10,8 @@
 
 #include <algorithm>
 #include <charconv>
+#include <exception>
+#include <iostream>
 #include <cstdint>
 #include <ios>
 #include <sstream>
@@ -21,6 +23,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <metapref/core/errors.hpp>
 #include <metapref/env.hpp>
 
 namespace program {
@@ -93,6 +96,36 @@ inline std::string episodeLengths() {
   for (const std::string& n : r.names())
     s += (s.empty() ? "" : ", ") + n + " " + std::to_string(r.make(n).maxEpisodeSteps());
   return s;
+}
+
+/**
+ * A program's main(): parses the flags, calls afterParse() (family defaults), then run().
+ * A bad flag, a BadArgument or a metapref::InvalidArgument prints one line "name: message" and
+ * gives exit code 2; any other failure gives 1; --help prints the help and gives 0.
+ */
+template <class AfterParse, class Run>
+int parseAndRun(const char* name, CLI::App& app, int argc, char** argv, AfterParse afterParse, Run run) {
+  try {
+    app.parse(argc, argv);
+    afterParse();
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    std::cerr << name << ": " << oneLine(e.what()) << " (see --help)\n";
+    return 2;
+  }
+  try {
+    return run();
+  } catch (const BadArgument& e) {
+    std::cerr << name << ": " << oneLine(e.what()) << "\n";
+    return 2;
+  } catch (const metapref::InvalidArgument& e) {
+    std::cerr << name << ": " << oneLine(e.what()) << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << name << ": " << oneLine(e.what()) << "\n";
+    return 1;
+  }
 }
 
 }  // namespace program
