@@ -244,14 +244,7 @@ int main(int argc, char** argv) {
                      perFamily([](const FamilyDefaults& d) { return numText(double(d.sacWarmupSteps)); }))
       ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 32));
   app.add_option("--sac-hidden", a.sacHidden,
-                 "--data sac: the agents' hidden widths; " + perFamily([](const FamilyDefaults& d) {
-                   std::string t;
-                   for (auto h : d.sacHidden) {
-                     if (!t.empty()) t += ',';
-                     t += std::to_string(h);
-                   }
-                   return t;
-                 }))
+                 "--data sac: the agents' hidden widths; " + perFamily([](const FamilyDefaults& d) { return listText(d.sacHidden, ','); }))
       ->delimiter(',')->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
   app.add_option("--sac-batch-size", a.sacBatchSize, "--data sac: the agents' batch size")
       ->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 24));

@@ -626,14 +626,7 @@ int main(int argc, char** argv) {
   app.add_option("--episode-steps", a.episodeSteps, "episode time limit (0: the env's own: " + episodeLengths() + ")")
       ->capture_default_str()->check(CLI::Range(0, 1 << 30));
   app.add_option("--sac-hidden", a.sacHidden,
-                 "SAC actor and critic hidden widths; " + perFamily([](const FamilyDefaults& d) {
-                   std::string t;
-                   for (auto h : d.sacHidden) {
-                     if (!t.empty()) t += ',';
-                     t += std::to_string(h);
-                   }
-                   return t;
-                 }))
+                 "SAC actor and critic hidden widths; " + perFamily([](const FamilyDefaults& d) { return listText(d.sacHidden, ','); }))
       ->delimiter(',')->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
   app.add_option("--batch-size", a.batchSize, "SAC batch size")
       ->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 24));

@@ -123,12 +123,6 @@ void applyFamilyDefaults(Args& a, const CLI::App& app, const metapref::FamilyDef
   if (unset("--validation-batches")) a.validationBatches = d.validationBatches;
 }
 
-std::string listText(const std::vector<Eigen::Index>& v, char sep = 'x') {
-  std::string s;
-  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? std::string(1, sep) : std::string()) + std::to_string(v[i]);
-  return s;
-}
-
 // Moves the comparisons of tasks [first, first + count) into a TaskSet (no second copy).
 metapref::TaskSet taskSet(std::vector<std::vector<metapref::Comparison>>& comparisons, std::size_t first,
                           std::size_t count, const std::vector<metapref::Task>& tasks) {

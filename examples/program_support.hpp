@@ -22,6 +22,7 @@
 #include <vector>
 
 #include <CLI/CLI.hpp>
+#include <Eigen/Core>
 
 #include <metapref/core/errors.hpp>
 #include <metapref/env.hpp>
@@ -54,6 +55,13 @@ inline std::string fixed(double v, int digits) {
   os.precision(digits);
   os << v;
   return os.str();
+}
+
+//! "256x256x256" (or with another separator): a list of layer widths.
+inline std::string listText(const std::vector<Eigen::Index>& v, char sep = 'x') {
+  std::string s;
+  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? std::string(1, sep) : std::string()) + std::to_string(v[i]);
+  return s;
 }
 
 //! Integer flags at least `lo`: "expected >= lo, got V" (CLI11's ranges print the type's limits).
