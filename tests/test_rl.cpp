@@ -679,6 +679,136 @@ TEST_CASE("StateEntropyReward: k-th neighbour distance over the subset, without 
   CHECK_THROWS_AS(rl::StateEntropyReward({.k = 0}), InvalidArgument);
 }
 
+namespace {
+// The k-th neighbour distance of every batch row by brute force: direct sums of squared
+// differences over the last subset without the row's own transition, fully sorted; fewer than
+// k others give the farthest, none gives 0.
+template <class S>
+std::vector<double> bruteForceKth(const rl::ReplayBuffer<S>& buffer, const rl::TransitionBatch<S>& batch,
+                                  const std::vector<std::int64_t>& cand, Eigen::Index k) {
+  std::vector<double> out;
+  for (Eigen::Index i = 0; i < batch.size(); ++i) {
+    std::vector<double> d2;
+    for (auto t : cand) {
+      if (t == batch.indices[static_cast<std::size_t>(i)]) continue;
+      double s = 0;
+      for (Eigen::Index j = 0; j < buffer.observationDim(); ++j) {
+        const double e = static_cast<double>(buffer.observations()(buffer.slot(t), j)) -
+                         static_cast<double>(batch.observations(i, j));
+        s += e * e;
+      }
+      d2.push_back(s);
+    }
+    std::sort(d2.begin(), d2.end());
+    out.push_back(d2.empty() ? 0.0 : std::sqrt(d2[std::min<std::size_t>(static_cast<std::size_t>(k), d2.size()) - 1]));
+  }
+  return out;
+}
+}  // namespace
+
+TEST_CASE("StateEntropyReward: blocked fill equals a brute-force k-th neighbour (k 1, 5, 40); 1 and 2 threads agree",
+          "[rl][entropy]") {
+  // 150 rows (row blocks 64 + 64 + 22) against 700 candidates (tiles 256 + 256 + 188) drawn from
+  // 200 held transitions of a wrapped ring, so most rows meet their own transition 3.5 times.
+  rl::ReplayBuffer<float> buffer(7, 1, {.capacity = 200});
+  Rng rng(62);
+  for (int t = 0; t < 300; ++t) {
+    Eigen::VectorXd s = test::randomMatrix(7, 1, rng).col(0);
+    if (t % 3 == 0) s *= 0.05;  // a dense core beside the spread points
+    buffer.add(s, Eigen::VectorXd::Zero(1), 0.0, s, false, false);
+  }
+  REQUIRE(buffer.oldest() == 100);
+  for (Eigen::Index k : {1, 5, 40}) {
+    CAPTURE(k);
+    rl::StateEntropyReward one({.k = k, .candidates = 700, .threads = 1});
+    rl::StateEntropyReward two({.k = k, .candidates = 700, .threads = 2});
+    for (int round = 0; round < 2; ++round) {
+      rl::TransitionBatch<float> batch;
+      buffer.sample(150, rng, batch);
+      rl::TransitionBatch<float> copy = batch;
+      Rng r1 = rng, r2 = rng;
+      one.fill(buffer, batch, r1);
+      two.fill(buffer, copy, r2);
+      rng = r1;
+      const auto& cand = one.lastCandidates();
+      REQUIRE(cand.size() == 700);
+      REQUIRE(two.lastCandidates() == cand);
+      int rowsMeetingSelf = 0;
+      for (Eigen::Index i = 0; i < batch.size(); ++i)
+        rowsMeetingSelf += std::count(cand.begin(), cand.end(), batch.indices[static_cast<std::size_t>(i)]) > 0;
+      CHECK(rowsMeetingSelf > 100);
+      const std::vector<double> ref = bruteForceKth(buffer, batch, cand, k);
+      for (Eigen::Index i = 0; i < batch.size(); ++i) {
+        CAPTURE(i);
+        CHECK(one.lastDistances()(i) == Approx(ref[static_cast<std::size_t>(i)]).epsilon(1e-9).margin(1e-12));
+      }
+      // Same bits for any thread count.
+      CHECK((one.lastDistances().array() == two.lastDistances().array()).all());
+      CHECK((batch.rewards.array() == copy.rewards.array()).all());
+      const double sd = one.statistics().standardDeviation();
+      for (Eigen::Index i = 0; i < batch.size(); ++i)
+        CHECK(batch.rewards(i) == Approx(one.lastDistances()(i) / sd).epsilon(1e-6));
+    }
+  }
+  CHECK_THROWS_AS(rl::StateEntropyReward({.threads = 0}), InvalidArgument);
+  rl::StateEntropyReward e;
+  CHECK_THROWS_WITH(e.setThreads(0), Catch::Matchers::Contains("threads, expected >= 1, got 0"));
+}
+
+TEST_CASE("StateEntropyReward: fewer than k other transitions give the farthest, none gives 0", "[rl][entropy]") {
+  Rng rng(63);
+  rl::ReplayBuffer<double> buffer(3, 1, {.capacity = 10});
+  const Eigen::Vector3d a(0.0, 0.0, 0.0), b(1.0, 2.0, 2.0);
+  buffer.add(a, Eigen::VectorXd::Zero(1), 0.0, a, false, false);
+  rl::TransitionBatch<double> batch;
+  // One transition: every candidate is the row's own, so no others.
+  rl::StateEntropyReward entropy({.k = 5, .candidates = 6});
+  buffer.sample(4, rng, batch);
+  entropy.fill(buffer, batch, rng);
+  CHECK(entropy.lastDistances().isZero(0.0));
+  CHECK(batch.rewards.isZero(0.0));
+  // Two transitions 3 apart and k = 5 > the at most 6 others: the farthest other is 3 (or 0 if
+  // the subset holds only the row's own transition).
+  buffer.add(b, Eigen::VectorXd::Zero(1), 0.0, b, false, false);
+  for (int round = 0; round < 20; ++round) {
+    buffer.sample(8, rng, batch);
+    entropy.fill(buffer, batch, rng);
+    const std::vector<double> ref = bruteForceKth(buffer, batch, entropy.lastCandidates(), 5);
+    for (Eigen::Index i = 0; i < batch.size(); ++i) {
+      const auto& cand = entropy.lastCandidates();
+      const bool other = std::find_if(cand.begin(), cand.end(), [&](std::int64_t t) {
+                           return t != batch.indices[static_cast<std::size_t>(i)];
+                         }) != cand.end();
+      CHECK(entropy.lastDistances()(i) == Approx(other ? 3.0 : 0.0).margin(1e-12));
+      CHECK(entropy.lastDistances()(i) == Approx(ref[static_cast<std::size_t>(i)]).margin(1e-12));
+    }
+  }
+}
+
+TEST_CASE("StateEntropyReward: fill allocates nothing once sized (1 and 2 threads)", "[rl][entropy]") {
+  rl::ReplayBuffer<float> buffer(39, 1, {.capacity = 600});
+  Rng rng(64);
+  for (int t = 0; t < 600; ++t) {
+    Eigen::VectorXd s = test::randomMatrix(39, 1, rng).col(0);
+    buffer.add(s, Eigen::VectorXd::Zero(1), 0.0, s, false, false);
+  }
+  for (int threads : {1, 2}) {
+    CAPTURE(threads);
+    rl::StateEntropyReward entropy({.k = 5, .candidates = 1000, .threads = threads});
+    rl::TransitionBatch<float> batch;
+    buffer.sample(100, rng, batch);
+    entropy.fill(buffer, batch, rng);  // sizes the workspaces
+    Eigen::internal::set_is_malloc_allowed(false);
+    alloc_count::eigenAssertFailures = 0;
+    alloc_count::newCalls = 0;
+    alloc_count::counting = true;
+    for (int i = 0; i < 3; ++i) entropy.fill(buffer, batch, rng);
+    alloc_count::counting = false;
+    Eigen::internal::set_is_malloc_allowed(true);
+    CHECK(alloc_count::eigenAssertFailures.load() + alloc_count::newCalls.load() == 0);
+  }
+}
+
 // ---------------------------------------------------------------- learned rewards
 
 TEST_CASE("LearnedReward: on-batch and relabelled rewards are scale * ensemble mean + shift", "[rl][reward]") {

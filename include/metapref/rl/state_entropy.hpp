@@ -41,6 +41,7 @@
 
 #include "metapref/core/check.hpp"
 #include "metapref/core/file.hpp"
+#include "metapref/core/parallel.hpp"
 #include "metapref/core/random.hpp"
 #include "metapref/rl/replay_buffer.hpp"
 
@@ -91,18 +92,33 @@ class RunningMeanStd {
 
 /**
  * The intrinsic reward as a reward source (rl/reward_source.hpp): batch.rewards = r^int.
+ *
+ * The squared distances come from the expansion
+ * \f[ \lVert s_i - c \rVert^2 = \max\bigl(0,\ \lVert s_i\rVert^2 + \lVert c\rVert^2 - 2\, s_i \cdot c\bigr) \f]
+ * in double, the dot products by one small product per tile of kRowBlock batch rows x
+ * kCandidateBlock candidates (no n x m matrix).  Each row keeps the k smallest values offered so
+ * far (a sorted array for k <= kSortedMax, a max-heap above): a value >= the current k-th costs one
+ * compare, and only a value that would enter is checked against the row's own transition.  Row
+ * blocks may run on options().threads threads; the tiles depend on the batch size only, so the
+ * result is the same for any thread count.
  */
 class StateEntropyReward {
  public:
+  static constexpr Eigen::Index kRowBlock = 64;         //!< batch rows per work item
+  static constexpr Eigen::Index kCandidateBlock = 256;  //!< candidates per product tile
+  static constexpr Eigen::Index kSortedMax = 32;        //!< largest k kept as a sorted array
+
   struct Options {
     Eigen::Index k = 5;              //!< neighbour rank, >= 1
     Eigen::Index candidates = 10240;  //!< m, subset size (20 x 512, as the authors), >= 1
     double minStd = 1e-8;            //!< floor of sigma-hat, > 0
+    int threads = 1;                 //!< threads over row blocks, >= 1 (results do not depend on it)
     void validate() const {
       constexpr std::string_view where = "metapref::rl::StateEntropyReward::Options::validate()";
       if (k < 1) detail::fail(where, "k", ">= 1", k);
       if (candidates < 1) detail::fail(where, "candidates", ">= 1", candidates);
       if (!(minStd > 0.0 && std::isfinite(minStd))) detail::fail(where, "minStd", "a finite value > 0", minStd);
+      if (threads < 1) detail::fail(where, "threads", ">= 1", threads);
     }
   };
 
@@ -110,6 +126,11 @@ class StateEntropyReward {
   explicit StateEntropyReward(Options options) : options_(options) { options_.validate(); }
   std::string name() const { return "state_entropy"; }
   const Options& options() const { return options_; }
+  //! Sets the number of threads over row blocks (>= 1; results do not depend on it).
+  void setThreads(int threads) {
+    if (threads < 1) detail::fail("metapref::rl::StateEntropyReward::setThreads()", "threads", ">= 1", threads);
+    options_.threads = threads;
+  }
   const RunningMeanStd& statistics() const { return stats_; }
   //! The raw k-th-neighbour distances of the last batch.
   const Eigen::VectorXd& lastDistances() const { return dist_; }
@@ -119,6 +140,7 @@ class StateEntropyReward {
   /**
    * Writes the intrinsic reward of every batch row.  The subset is drawn from rng; a row whose
    * subset holds fewer than k other transitions uses the farthest one it has (0 if none).
+   * Allocates nothing once sized (same batch size, width, k and thread count as the last call).
    */
   template <class S>
   void fill(ReplayBuffer<S>& buffer, TransitionBatch<S>& batch, Rng& rng) {
@@ -137,28 +159,23 @@ class StateEntropyReward {
     }
     if (x_.rows() != n || x_.cols() != d) x_.resize(n, d);
     x_ = batch.observations.template cast<double>();
-    // Squared distances ||x||^2 + ||c||^2 - 2 x.c by one product (n x m).
-    if (d2_.rows() != n || d2_.cols() != m) d2_.resize(n, m);
-    d2_.noalias() = x_ * cand_.transpose();
-    xn_ = x_.rowwise().squaredNorm();
-    cn_ = cand_.rowwise().squaredNorm();
+    if (xn_.size() != n) xn_.resize(n);
+    if (cn_.size() != m) cn_.resize(m);
+    xn_.noalias() = x_.rowwise().squaredNorm();
+    cn_.noalias() = cand_.rowwise().squaredNorm();
     if (dist_.size() != n) dist_.resize(n);
-    row_.resize(static_cast<std::size_t>(m));
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const std::int64_t self = batch.indices[static_cast<std::size_t>(i)];
-      std::size_t cnt = 0;
-      for (Eigen::Index c = 0; c < m; ++c) {
-        if (candIndex_[static_cast<std::size_t>(c)] == self) continue;
-        row_[cnt++] = std::max(0.0, xn_(i) + cn_(c) - 2.0 * d2_(i, c));
-      }
-      if (cnt == 0) {
-        dist_(i) = 0.0;
-        continue;
-      }
-      const std::size_t kth = std::min(static_cast<std::size_t>(options_.k), cnt) - 1;
-      std::nth_element(row_.begin(), row_.begin() + static_cast<std::ptrdiff_t>(kth), row_.begin() + static_cast<std::ptrdiff_t>(cnt));
-      dist_(i) = std::sqrt(row_[kth]);
-    }
+
+    // Work items are row blocks (fixed by n); thread t takes blocks t, t + T, ... with its own workspace.
+    const int blocks = static_cast<int>((n + kRowBlock - 1) / kRowBlock);
+    const int threads = std::max(1, std::min(options_.threads, blocks));
+    const Eigen::Index k = options_.k;
+    if (static_cast<int>(work_.size()) < threads) work_.resize(static_cast<std::size_t>(threads));
+    for (int t = 0; t < threads; ++t) work_[static_cast<std::size_t>(t)].reserve(std::min(m, kCandidateBlock), k);
+    parallelFor(threads, threads, [&](int t) {
+      Workspace& ws = work_[static_cast<std::size_t>(t)];
+      for (int b = t; b < blocks; b += threads) rowBlock(batch.indices, b, ws);
+    });
+
     stats_.update(dist_);
     const double sd = std::max(stats_.standardDeviation(), options_.minStd);
     for (Eigen::Index i = 0; i < n; ++i) batch.rewards(i) = static_cast<S>(dist_(i) / sd);
@@ -169,12 +186,85 @@ class StateEntropyReward {
   void load(BinaryReader& r) { stats_.load(r); }
 
  private:
+  // Scratch of one thread: a product tile (candidates x rows, so a row's dot products are one
+  // contiguous column) and, per row of the block, its kept values and how many it holds.
+  struct Workspace {
+    Eigen::MatrixXd dots;
+    Eigen::MatrixXd kept;  // k x kRowBlock
+    std::vector<Eigen::Index> count;
+    void reserve(Eigen::Index candidateRows, Eigen::Index k) {
+      if (dots.rows() != candidateRows || dots.cols() != kRowBlock) dots.resize(candidateRows, kRowBlock);
+      if (kept.rows() != k || kept.cols() != kRowBlock) kept.resize(k, kRowBlock);
+      count.resize(static_cast<std::size_t>(kRowBlock));
+    }
+  };
+
+  // Offers v to the k smallest kept[0..count): a sorted array (ascending) for small k, a max-heap
+  // otherwise.  Returns the largest kept value once count == k (the rejection threshold).
+  static double offer(double* kept, Eigen::Index& count, Eigen::Index k, double v) {
+    if (k <= kSortedMax) {
+      Eigen::Index pos = count < k ? count++ : k - 1;
+      while (pos > 0 && kept[pos - 1] > v) {
+        kept[pos] = kept[pos - 1];
+        --pos;
+      }
+      kept[pos] = v;
+      return kept[count - 1];
+    }
+    if (count < k) {
+      kept[count++] = v;
+      std::push_heap(kept, kept + count);
+    } else {
+      std::pop_heap(kept, kept + k);
+      kept[k - 1] = v;
+      std::push_heap(kept, kept + k);
+    }
+    return kept[0];
+  }
+
+  // The k-th neighbour distance of the rows of block b (see the class comment).
+  void rowBlock(const std::vector<std::int64_t>& self, int b, Workspace& ws) {
+    const Eigen::Index n = x_.rows(), m = cand_.rows(), k = options_.k;
+    const Eigen::Index r0 = b * kRowBlock, rows = std::min(kRowBlock, n - r0);
+    std::fill(ws.count.begin(), ws.count.end(), Eigen::Index{0});
+    const std::int64_t* index = candIndex_.data();
+    for (Eigen::Index c0 = 0; c0 < m; c0 += kCandidateBlock) {
+      const Eigen::Index cols = std::min(kCandidateBlock, m - c0);
+      auto dots = ws.dots.topLeftCorner(cols, rows);
+      dots.noalias() = cand_.middleRows(c0, cols) * x_.middleRows(r0, rows).transpose();
+      for (Eigen::Index r = 0; r < rows; ++r) {
+        const Eigen::Index i = r0 + r;
+        const std::int64_t own = self[static_cast<std::size_t>(i)];
+        const double xn = xn_(i);
+        const double* dot = ws.dots.col(r).data();
+        const double* cn = cn_.data() + c0;
+        double* kept = ws.kept.col(r).data();
+        Eigen::Index& count = ws.count[static_cast<std::size_t>(r)];
+        double worst = count == k ? (k <= kSortedMax ? kept[k - 1] : kept[0]) : 0.0;
+        Eigen::Index c = 0;
+        for (; c < cols && count < k; ++c)  // filling: every other transition enters
+          if (index[c0 + c] != own) worst = offer(kept, count, k, std::max(0.0, xn + cn[c] - 2.0 * dot[c]));
+        for (; c < cols; ++c) {
+          const double v = std::max(0.0, xn + cn[c] - 2.0 * dot[c]);
+          if (v < worst && index[c0 + c] != own) worst = offer(kept, count, k, v);
+        }
+      }
+    }
+    for (Eigen::Index r = 0; r < rows; ++r) {
+      const Eigen::Index count = ws.count[static_cast<std::size_t>(r)];
+      const double* kept = ws.kept.col(r).data();
+      // Fewer than k others: the farthest one (the largest kept); none: 0.
+      const double far = count == 0 ? 0.0 : (k <= kSortedMax ? kept[count - 1] : kept[0]);
+      dist_(r0 + r) = std::sqrt(far);
+    }
+  }
+
   Options options_;
   RunningMeanStd stats_;
-  Eigen::MatrixXd cand_, x_, d2_;
+  Eigen::MatrixXd cand_, x_;
   Eigen::VectorXd xn_, cn_, dist_;
   std::vector<std::int64_t> candIndex_;
-  std::vector<double> row_;
+  std::vector<Workspace> work_;
 };
 
 }  // namespace metapref::rl
