@@ -186,6 +186,8 @@ class StateEntropyReward {
   void load(BinaryReader& r) { stats_.load(r); }
 
  private:
+  static constexpr Eigen::Index kGroup = 8;  // values per rejection test
+
   // Scratch of one thread: a product tile (candidates x rows, so a row's dot products are one
   // contiguous column) and, per row of the block, its kept values and how many it holds.
   struct Workspace {
@@ -244,6 +246,18 @@ class StateEntropyReward {
         Eigen::Index c = 0;
         for (; c < cols && count < k; ++c)  // filling: every other transition enters
           if (index[c0 + c] != own) worst = offer(kept, count, k, std::max(0.0, xn + cn[c] - 2.0 * dot[c]));
+        // Groups of kGroup values with one vectorisable test for "any would enter".
+        for (; c + kGroup <= cols; c += kGroup) {
+          double v[kGroup];
+          bool enter = false;
+          for (Eigen::Index j = 0; j < kGroup; ++j) {
+            v[j] = std::max(0.0, xn + cn[c + j] - 2.0 * dot[c + j]);
+            enter |= v[j] < worst;
+          }
+          if (enter)
+            for (Eigen::Index j = 0; j < kGroup; ++j)
+              if (v[j] < worst && index[c0 + c + j] != own) worst = offer(kept, count, k, v[j]);
+        }
         for (; c < cols; ++c) {
           const double v = std::max(0.0, xn + cn[c] - 2.0 * dot[c]);
           if (v < worst && index[c0 + c] != own) worst = offer(kept, count, k, v);
@@ -261,7 +275,8 @@ class StateEntropyReward {
 
   Options options_;
   RunningMeanStd stats_;
-  Eigen::MatrixXd cand_, x_;
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> cand_;  // m x d, rows copied whole
+  Eigen::MatrixXd x_;
   Eigen::VectorXd xn_, cn_, dist_;
   std::vector<std::int64_t> candIndex_;
   std::vector<Workspace> work_;
