@@ -51,6 +51,41 @@ void BM_sac_update(benchmark::State& state) {
   state.counters["GFLOP"] = updateFlops() * 1e-9;
 }
 
+// PEBBLE's state-entropy reward on one batch (rl/state_entropy.hpp): n 512 rows against m 10240
+// candidates drawn from 20000 held transitions, k 5, observation width d (39 and 4), on 1 and 2
+// threads.  The product part is 2 n m d flops (0.41 GFLOP at d 39).
+// Measured once beside a copy of the previous fill() (n x m matrix + nth_element per row) in one
+// run, nice 19 on the loaded 2-core machine (load 4.5; noisy), medians of 5 repetitions, real / CPU
+// ms: d 39: previous 128 / 84, this 15.8 / 10.3 (1 thread); d 4: previous 94 / 76, this 6.9 / 4.5.
+void BM_StateEntropyFill(benchmark::State& state) {
+  using namespace metapref;
+  const Eigen::Index d = state.range(0);
+  Rng rng(2);
+  rl::ReplayBuffer<float> buffer(d, kAct, {.capacity = 20000});
+  Eigen::VectorXd s(d), a = Eigen::VectorXd::Zero(kAct);
+  for (int t = 0; t < 20000; ++t) {
+    for (Eigen::Index j = 0; j < d; ++j) s(j) = normal(rng);
+    buffer.add(s, a, 0.0, s, false, false);
+  }
+  rl::StateEntropyReward entropy({.k = 5, .candidates = 10240, .threads = static_cast<int>(state.range(1))});
+  rl::TransitionBatch<float> batch;
+  buffer.sample(kBatch, rng, batch);
+  entropy.fill(buffer, batch, rng);  // sizes every workspace
+  for (auto _ : state) {
+    entropy.fill(buffer, batch, rng);
+    benchmark::DoNotOptimize(batch.rewards.data());
+    benchmark::ClobberMemory();
+  }
+}
+
 }  // namespace
 
 BENCHMARK(BM_sac_update)->ArgName("threads")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_StateEntropyFill)
+    ->ArgNames({"d", "threads"})
+    ->Args({39, 1})
+    ->Args({39, 2})
+    ->Args({4, 1})
+    ->Args({4, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
