@@ -140,7 +140,9 @@ class StateEntropyReward {
   /**
    * Writes the intrinsic reward of every batch row.  The subset is drawn from rng; a row whose
    * subset holds fewer than k other transitions uses the farthest one it has (0 if none).
-   * Allocates nothing once sized (same batch size, width, k and thread count as the last call).
+   * Allocates nothing once sized (same batch size, width, k and thread count as the last call)
+   * for observation widths up to 64; wider, Eigen heap-allocates its packed operand per tile
+   * (256 x width doubles above its 128 KB stack limit).
    */
   template <class S>
   void fill(ReplayBuffer<S>& buffer, TransitionBatch<S>& batch, Rng& rng) {
