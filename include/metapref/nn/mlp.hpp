@@ -221,17 +221,22 @@ class Mlp {
     const Eigen::Index L = numLayers(), N = X.rows();
     prepare(ws, N);
     for (Eigen::Index l = 0; l < L; ++l) {
-      // Z = 1 b^T, then Z += A W: the product accumulates onto the bias, so C is not zeroed first.
-      auto Z = ws.a_[idx(l)].view();
-      fillWithBias(Z.data(), bias(theta, l).data(), N, Z.cols());
-      if (l == 0)
-        detail::gemm<false, false>(X, weight(theta, 0), Z, true);
-      else
-        detail::gemm<false, false>(ws.a_[idx(l - 1)].view(), weight(theta, l), Z, true);
-      if (l + 1 < L)
-        hidden_.apply(Z.data(), Z.size());
-      else
-        output_.apply(Z.data(), Z.size());
+      // Z = 1 b^T + A W, then A = f(Z), strip by strip while the strip is in cache.
+      Scalar* Z = ws.a_[idx(l)].data();
+      const auto in = sizes_[idx(l)], out = sizes_[idx(l + 1)];
+      const Scalar* prev = l == 0 ? X.data() : ws.a_[idx(l - 1)].data();
+      const Eigen::Index ldPrev = l == 0 ? X.outerStride() : N;
+      const bool last = l + 1 == L;
+      detail::stripProduct<Scalar>(Z, N, out, N, bias(theta, l).data(),
+                                   {{prev, ldPrev, weight(theta, l).data(), in, in, false}},
+                                   [&](Eigen::Index i0, Eigen::Index rows) {
+                                     for (Eigen::Index j = 0; j < out; ++j) {
+                                       if (last)
+                                         output_.apply(Z + i0 + j * N, rows);
+                                       else
+                                         hidden_.apply(Z + i0 + j * N, rows);
+                                     }
+                                   });
     }
     ws.backwardReady_ = false;
   }
@@ -244,28 +249,40 @@ class Mlp {
                          Scalar* grad, Workspace& ws, bool dInputs = false, bool accumulate = false) const {
     const Eigen::Index L = numLayers(), N = X.rows();
     for (Eigen::Index l = L - 1; l >= 0; --l) {
-      const bool last = l + 1 == L;
-      auto dZ = ws.dz_[idx(l)].view();
-      const auto A = ws.a_[idx(l)].view();
-      if (last)
-        dZ = G;
-      else
-        detail::gemm<false, true>(ws.dz_[idx(l + 1)].view(), weight(theta, l + 1), dZ, false);
-      if (curvatureAt(l)) {
-        ws.da_[idx(l)].reserve(N, sizes_[idx(l + 1)]);
-        ws.da_[idx(l)].view() = dZ;
+      const bool last = l + 1 == L, curvature = curvatureAt(l);
+      const auto in = sizes_[idx(l)], out = sizes_[idx(l + 1)];
+      Scalar* dZ = ws.dz_[idx(l)].data();
+      const Scalar* A = ws.a_[idx(l)].data();
+      if (curvature) ws.da_[idx(l)].reserve(N, out);
+      Scalar* dA = curvature ? ws.da_[idx(l)].data() : nullptr;
+      Scalar* gb = grad + tensors_[idx(2 * l + 1)].offset;
+      // dZ = f'(Z) . dA and gb (+)= dZ^T 1, per strip of rows (dA kept where f'' != 0).
+      auto finish = [&](Eigen::Index i0, Eigen::Index rows) {
+        for (Eigen::Index j = 0; j < out; ++j) {
+          Scalar* g = dZ + i0 + j * N;
+          if (curvature) std::copy_n(g, rows, dA + i0 + j * N);
+          if (last)
+            output_.multiplyDerivative(A + i0 + j * N, g, rows);
+          else
+            hidden_.multiplyDerivative(A + i0 + j * N, g, rows);
+          const Scalar sum = Eigen::Map<const Vector>(g, rows).sum();
+          gb[j] = i0 == 0 && !accumulate ? sum : gb[j] + sum;
+        }
+      };
+      if (last) {
+        ws.dz_[idx(l)].view() = G;
+        finish(0, N);
+      } else {
+        // dA_l = dZ_{l+1} W_{l+1}^T
+        detail::stripProduct<Scalar>(
+            dZ, N, out, N, nullptr,
+            {{ws.dz_[idx(l + 1)].data(), N, weight(theta, l + 1).data(), out, sizes_[idx(l + 2)], true}}, finish);
       }
-      Eigen::Map<Matrix> gW(grad + tensors_[idx(2 * l)].offset, sizes_[idx(l)], sizes_[idx(l + 1)]);
-      Eigen::Map<Vector> gb(grad + tensors_[idx(2 * l + 1)].offset, sizes_[idx(l + 1)]);
-      // dZ = f'(Z) . dA and gb (+)= dZ^T 1, column by column while the column is in cache.
-      if (last)
-        multiplyDerivativeAndSum(output_, A.data(), dZ.data(), gb.data(), N, dZ.cols(), accumulate);
-      else
-        multiplyDerivativeAndSum(hidden_, A.data(), dZ.data(), gb.data(), N, dZ.cols(), accumulate);
-      if (l == 0)
-        detail::gemm<true, false>(X, dZ, gW, accumulate);
-      else
-        detail::gemm<true, false>(ws.a_[idx(l - 1)].view(), dZ, gW, accumulate);
+      // gW (+)= A_{l-1}^T dZ_l
+      const Scalar* prev = l == 0 ? X.data() : ws.a_[idx(l - 1)].data();
+      const Eigen::Index ldPrev = l == 0 ? X.outerStride() : N;
+      detail::transposedProduct<Scalar>(grad + tensors_[idx(2 * l)].offset, in, out, in, N, accumulate,
+                                        {{prev, ldPrev, dZ, N}});
     }
     if (dInputs) {
       ws.dx_.reserve(N, inputDim());
@@ -298,30 +315,33 @@ class Mlp {
   void rForwardUnchecked(const Scalar* theta, const ConstMatrixRef& X, const Scalar* v, Workspace& ws) const {
     const Eigen::Index L = numLayers(), N = X.rows();
     for (Eigen::Index l = 0; l < L; ++l) {
-      const auto out = sizes_[idx(l + 1)];
+      const auto in = sizes_[idx(l)], out = sizes_[idx(l + 1)];
+      const bool last = l + 1 == L, curvature = curvatureAt(l);
       ws.ra_[idx(l)].reserve(N, out);
-      // R{Z} = 1 (V_b)^T + R{A_prev} W + A_prev V_W, accumulated onto the bias term.
-      auto RZ = ws.ra_[idx(l)].view();
-      fillWithBias(RZ.data(), bias(v, l).data(), N, out);
-      if (l == 0) {
-        detail::gemm<false, false>(X, weight(v, 0), RZ, true);
-      } else {
-        detail::gemm<false, false>(ws.ra_[idx(l - 1)].view(), weight(theta, l), RZ, true);
-        detail::gemm<false, false>(ws.a_[idx(l - 1)].view(), weight(v, l), RZ, true);
-      }
-      const auto A = ws.a_[idx(l)].view();
-      if (curvatureAt(l)) {
-        ws.rz_[idx(l)].reserve(N, out);
-        ws.rz_[idx(l)].view() = RZ;
-        if (l + 1 < L)
-          hidden_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
-        else
-          output_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
-      } else if (l + 1 < L) {
-        hidden_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
-      } else {
-        output_.multiplyDerivative(A.data(), RZ.data(), RZ.size());
-      }
+      if (curvature) ws.rz_[idx(l)].reserve(N, out);
+      Scalar* RZ = ws.ra_[idx(l)].data();
+      Scalar* keep = curvature ? ws.rz_[idx(l)].data() : nullptr;
+      const Scalar* A = ws.a_[idx(l)].data();
+      // R{A} = f'(Z) . R{Z}, keeping R{Z} where f'' != 0.
+      auto finish = [&](Eigen::Index i0, Eigen::Index rows) {
+        for (Eigen::Index j = 0; j < out; ++j) {
+          Scalar* r = RZ + i0 + j * N;
+          if (curvature) std::copy_n(r, rows, keep + i0 + j * N);
+          if (last)
+            output_.multiplyDerivative(A + i0 + j * N, r, rows);
+          else
+            hidden_.multiplyDerivative(A + i0 + j * N, r, rows);
+        }
+      };
+      // R{Z} = 1 (V_b)^T + R{A_prev} W + A_prev V_W (R{A_-1} = 0).
+      if (l == 0)
+        detail::stripProduct<Scalar>(RZ, N, out, N, bias(v, 0).data(),
+                                     {{X.data(), X.outerStride(), weight(v, 0).data(), in, in, false}}, finish);
+      else
+        detail::stripProduct<Scalar>(RZ, N, out, N, bias(v, l).data(),
+                                     {{ws.ra_[idx(l - 1)].data(), N, weight(theta, l).data(), in, in, false},
+                                      {ws.a_[idx(l - 1)].data(), N, weight(v, l).data(), in, in, false}},
+                                     finish);
     }
   }
 
@@ -341,63 +361,59 @@ class Mlp {
   void rBackwardInPlace(const Scalar* theta, const ConstMatrixRef& X, const Scalar* v, Scalar* hv, Workspace& ws,
                         bool accumulate) const {
     const Eigen::Index L = numLayers(), N = X.rows();
-    int cur = 0;
-    for (Eigen::Index l = L - 1; l >= 0; --l) {
-      const bool last = l + 1 == L;
-      auto RdZ = ws.rdA_[cur].view();  // holds R{dA_l}; becomes R{dZ_l}
-      const auto A = ws.a_[idx(l)].view();
-      if (last)
-        output_.multiplyDerivative(A.data(), RdZ.data(), RdZ.size());
-      else
-        hidden_.multiplyDerivative(A.data(), RdZ.data(), RdZ.size());
-      if (curvatureAt(l)) {
-        const auto RZl = ws.rz_[idx(l)].view();
-        const auto dA = ws.da_[idx(l)].view();
+    // R{dZ_l} = f'(Z_l) . R{dA_l} + f''-term, and (Hv)_{b_l} (+)= R{dZ_l}^T 1, on a strip of rows.
+    auto finish = [&](Eigen::Index l, Scalar* RdZ, Eigen::Index i0, Eigen::Index rows) {
+      const bool last = l + 1 == L, curvature = curvatureAt(l);
+      const auto out = sizes_[idx(l + 1)];
+      const Scalar* A = ws.a_[idx(l)].data();
+      Scalar* hb = hv + tensors_[idx(2 * l + 1)].offset;
+      for (Eigen::Index j = 0; j < out; ++j) {
+        const Eigen::Index o = i0 + j * N;
+        Scalar* r = RdZ + o;
         if (last)
-          output_.addCurvature(A.data(), RZl.data(), dA.data(), RdZ.data(), RdZ.size());
+          output_.multiplyDerivative(A + o, r, rows);
         else
-          hidden_.addCurvature(A.data(), RZl.data(), dA.data(), RdZ.data(), RdZ.size());
+          hidden_.multiplyDerivative(A + o, r, rows);
+        if (curvature) {
+          const Scalar* RZl = ws.rz_[idx(l)].data() + o;
+          const Scalar* dA = ws.da_[idx(l)].data() + o;
+          if (last)
+            output_.addCurvature(A + o, RZl, dA, r, rows);
+          else
+            hidden_.addCurvature(A + o, RZl, dA, r, rows);
+        }
+        const Scalar sum = Eigen::Map<const Vector>(r, rows).sum();
+        hb[j] = i0 == 0 && !accumulate ? sum : hb[j] + sum;
       }
-      const auto dZ = ws.dz_[idx(l)].view();
-      Eigen::Map<Matrix> hW(hv + tensors_[idx(2 * l)].offset, sizes_[idx(l)], sizes_[idx(l + 1)]);
-      Eigen::Map<Vector> hb(hv + tensors_[idx(2 * l + 1)].offset, sizes_[idx(l + 1)]);
-      if (l == 0) {
-        detail::gemm<true, false>(X, RdZ, hW, accumulate);
-      } else {
-        detail::gemm<true, false>(ws.ra_[idx(l - 1)].view(), dZ, hW, accumulate);
-        detail::gemm<true, false>(ws.a_[idx(l - 1)].view(), RdZ, hW, true);
-      }
-      if (accumulate)
-        hb.noalias() += RdZ.colwise().sum().transpose();
+    };
+    int cur = 0;
+    finish(L - 1, ws.rdA_[0].data(), 0, N);
+    for (Eigen::Index l = L - 1; l >= 0; --l) {
+      const auto in = sizes_[idx(l)], out = sizes_[idx(l + 1)];
+      const Scalar* RdZ = ws.rdA_[cur].data();  // R{dZ_l}, finished
+      const Scalar* dZ = ws.dz_[idx(l)].data();
+      Scalar* hW = hv + tensors_[idx(2 * l)].offset;
+      // (Hv)_{W_l} (+)= R{A_{l-1}}^T dZ_l + A_{l-1}^T R{dZ_l}   (R{A_-1} = 0)
+      if (l == 0)
+        detail::transposedProduct<Scalar>(hW, in, out, in, N, accumulate, {{X.data(), X.outerStride(), RdZ, N}});
       else
-        hb.noalias() = RdZ.colwise().sum().transpose();
+        detail::transposedProduct<Scalar>(hW, in, out, in, N, accumulate,
+                                          {{ws.ra_[idx(l - 1)].data(), N, dZ, N}, {ws.a_[idx(l - 1)].data(), N, RdZ, N}});
       if (l > 0) {
+        // R{dA_{l-1}} = R{dZ_l} W_l^T + dZ_l V_l^T, then finished into R{dZ_{l-1}} strip by strip.
         const int nxt = 1 - cur;
-        ws.rdA_[nxt].reserve(N, sizes_[idx(l)]);
-        auto RdA = ws.rdA_[nxt].view();
-        detail::gemm<false, true>(RdZ, weight(theta, l), RdA, false);
-        detail::gemm<false, true>(dZ, weight(v, l), RdA, true);
+        ws.rdA_[nxt].reserve(N, in);
+        Scalar* RdA = ws.rdA_[nxt].data();
+        detail::stripProduct<Scalar>(RdA, N, in, N, nullptr,
+                                     {{RdZ, N, weight(theta, l).data(), in, out, true},
+                                      {dZ, N, weight(v, l).data(), in, out, true}},
+                                     [&](Eigen::Index i0, Eigen::Index rows) { finish(l - 1, RdA, i0, rows); });
         cur = nxt;
       }
     }
   }
 
   static std::size_t idx(Eigen::Index i) { return static_cast<std::size_t>(i); }
-  // z_ij <- b_j: the bias broadcast over the rows, which the layer's product then accumulates onto.
-  static void fillWithBias(Scalar* z, const Scalar* b, Eigen::Index rows, Eigen::Index cols) {
-    for (Eigen::Index j = 0; j < cols; ++j) std::fill_n(z + j * rows, rows, b[j]);
-  }
-  // g_ij <- f'(z_ij) g_ij and s_j (+)= sum_i g_ij, one column at a time.
-  template <class Act>
-  static void multiplyDerivativeAndSum(const Act& act, const Scalar* a, Scalar* g, Scalar* s, Eigen::Index rows,
-                                       Eigen::Index cols, bool accumulate) {
-    for (Eigen::Index j = 0; j < cols; ++j) {
-      Scalar* col = g + j * rows;
-      act.multiplyDerivative(a + j * rows, col, rows);
-      const Scalar sum = Eigen::Map<const Vector>(col, rows).sum();
-      s[j] = accumulate ? s[j] + sum : sum;
-    }
-  }
   bool curvatureAt(Eigen::Index l) const {
     return l + 1 == numLayers() ? OutputAct::hasCurvature : HiddenAct::hasCurvature;
   }
