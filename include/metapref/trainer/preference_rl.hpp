@@ -81,7 +81,9 @@ struct PreferenceRLOptions {
    * critics are reset.  Needs W + P < totalSteps.
    */
   std::int64_t preExplorationSteps = 0;
-  rl::StateEntropyReward::Options stateEntropy{};  //!< k and subset size of the intrinsic reward
+  //! k and subset size of the intrinsic reward; its threads are at least the agent's (results do
+  //! not depend on them).
+  rl::StateEntropyReward::Options stateEntropy{};
   std::int64_t firstSessionAt = -1;     //!< step of the first session (-1: W + P; else >= W + P)
   std::int64_t sessionEvery = 20000;    //!< K: steps between sessions
   Eigen::Index perSession = 6;          //!< M: queries per session
@@ -260,6 +262,7 @@ class PreferenceRL {
         agent_(env_.observationDim(), env_.actionDim(), agentOptions_, rng_) {
     options_.validate();
     entropy_ = rl::StateEntropyReward(options_.stateEntropy);
+    entropy_.setThreads(std::max(options_.stateEntropy.threads, agentOptions_.threads));
     if (updater_) {
       detail::checkSize("metapref::PreferenceRL::PreferenceRL()", "reward model input width (obs + action)",
                         env_.observationDim() + env_.actionDim(), updater_->model().inputDim());
