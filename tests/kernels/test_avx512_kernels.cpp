@@ -165,6 +165,8 @@ TEST_CASE("Float networks on AVX-512 kernels agree with the double-precision net
   Rng rng(13);
   for (Eigen::Index rows : {1, 15, 37, 400}) {
     compareWithDouble<metapref::nn::LeakyReLU>({43, 256, 256, 256, 1}, rows, rng);
-    compareWithDouble<metapref::nn::Tanh>({7, 33, 17, 3}, rows, rng);  // f'' != 0 everywhere
+    compareWithDouble<metapref::nn::Tanh>({7, 33, 17, 3}, rows, rng);  // f'' != 0 everywhere: strips, not fused
+    compareWithDouble<metapref::nn::ReLU>({39, 64, 50, 4}, rows, rng);
+    compareWithDouble<metapref::nn::Identity>({5, 20, 3}, rows, rng);
   }
 }

@@ -44,6 +44,8 @@ struct ReLU {
   void addCurvature(const S*, const S*, const S*, S*, Eigen::Index) const {}
   //! Value of one scalar (for tests).
   double value(double z) const { return z > 0 ? z : 0.0; }
+  //! s of the piecewise-linear form f(z) = z > 0 ? z : s z (fused into matrix-product kernels).
+  double negativeSlope() const { return 0.0; }
 };
 
 //! Leaky ReLU, f(z) = z for z > 0 and s z otherwise, with slope s in [0, 1).
@@ -70,6 +72,7 @@ struct LeakyReLU {
   template <class S>
   void addCurvature(const S*, const S*, const S*, S*, Eigen::Index) const {}
   double value(double z) const { return z > 0 ? z : slope * z; }
+  double negativeSlope() const { return slope; }  //!< f(z) = z > 0 ? z : s z
 };
 
 //! Hyperbolic tangent.
@@ -104,6 +107,7 @@ struct Identity {
   template <class S>
   void addCurvature(const S*, const S*, const S*, S*, Eigen::Index) const {}
   double value(double z) const { return z; }
+  double negativeSlope() const { return 1.0; }  //!< f(z) = z > 0 ? z : 1 z
 };
 
 }  // namespace metapref::nn

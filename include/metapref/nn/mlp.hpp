@@ -227,16 +227,17 @@ class Mlp {
       const Scalar* prev = l == 0 ? X.data() : ws.a_[idx(l - 1)].data();
       const Eigen::Index ldPrev = l == 0 ? X.outerStride() : N;
       const bool last = l + 1 == L;
-      detail::stripProduct<Scalar>(Z, N, out, N, bias(theta, l).data(),
-                                   {{prev, ldPrev, weight(theta, l).data(), in, in, false}},
-                                   [&](Eigen::Index i0, Eigen::Index rows) {
-                                     for (Eigen::Index j = 0; j < out; ++j) {
-                                       if (last)
-                                         output_.apply(Z + i0 + j * N, rows);
-                                       else
-                                         hidden_.apply(Z + i0 + j * N, rows);
-                                     }
-                                   });
+      detail::stripProduct<Scalar>(
+          Z, N, out, N, bias(theta, l).data(), {{prev, ldPrev, weight(theta, l).data(), in, in, false}},
+          [&](Eigen::Index i0, Eigen::Index rows) {
+            for (Eigen::Index j = 0; j < out; ++j) {
+              if (last)
+                output_.apply(Z + i0 + j * N, rows);
+              else
+                hidden_.apply(Z + i0 + j * N, rows);
+            }
+          },
+          last ? fused(output_, Fused::Kind::Activation) : fused(hidden_, Fused::Kind::Activation));
     }
     ws.backwardReady_ = false;
   }
@@ -276,7 +277,8 @@ class Mlp {
         // dA_l = dZ_{l+1} W_{l+1}^T
         detail::stripProduct<Scalar>(
             dZ, N, out, N, nullptr,
-            {{ws.dz_[idx(l + 1)].data(), N, weight(theta, l + 1).data(), out, sizes_[idx(l + 2)], true}}, finish);
+            {{ws.dz_[idx(l + 1)].data(), N, weight(theta, l + 1).data(), out, sizes_[idx(l + 2)], true}}, finish,
+            fused(hidden_, Fused::Kind::Derivative, A, N, gb, accumulate));
       }
       // gW (+)= A_{l-1}^T dZ_l
       const Scalar* prev = l == 0 ? X.data() : ws.a_[idx(l - 1)].data();
@@ -334,14 +336,15 @@ class Mlp {
         }
       };
       // R{Z} = 1 (V_b)^T + R{A_prev} W + A_prev V_W (R{A_-1} = 0).
+      const Fused work = last ? fused(output_, Fused::Kind::Derivative, A, N) : fused(hidden_, Fused::Kind::Derivative, A, N);
       if (l == 0)
         detail::stripProduct<Scalar>(RZ, N, out, N, bias(v, 0).data(),
-                                     {{X.data(), X.outerStride(), weight(v, 0).data(), in, in, false}}, finish);
+                                     {{X.data(), X.outerStride(), weight(v, 0).data(), in, in, false}}, finish, work);
       else
         detail::stripProduct<Scalar>(RZ, N, out, N, bias(v, l).data(),
                                      {{ws.ra_[idx(l - 1)].data(), N, weight(theta, l).data(), in, in, false},
                                       {ws.a_[idx(l - 1)].data(), N, weight(v, l).data(), in, in, false}},
-                                     finish);
+                                     finish, work);
     }
   }
 
@@ -407,13 +410,26 @@ class Mlp {
         detail::stripProduct<Scalar>(RdA, N, in, N, nullptr,
                                      {{RdZ, N, weight(theta, l).data(), in, out, true},
                                       {dZ, N, weight(v, l).data(), in, out, true}},
-                                     [&](Eigen::Index i0, Eigen::Index rows) { finish(l - 1, RdA, i0, rows); });
+                                     [&](Eigen::Index i0, Eigen::Index rows) { finish(l - 1, RdA, i0, rows); },
+                                     fused(hidden_, Fused::Kind::Derivative, ws.a_[idx(l - 1)].data(), N,
+                                           hv + tensors_[idx(2 * l - 1)].offset, accumulate));
         cur = nxt;
       }
     }
   }
 
   static std::size_t idx(Eigen::Index i) { return static_cast<std::size_t>(i); }
+  using Fused = detail::FusedWork<Scalar>;
+  // A strip's element-wise work in the form the product kernels can fuse: only for a
+  // piecewise-linear activation (negativeSlope()); otherwise none, and the strip does it.
+  template <class Act>
+  static Fused fused(const Act& act, typename Fused::Kind kind, const Scalar* sign = nullptr, Eigen::Index ld = 0,
+                     Scalar* sums = nullptr, bool accumulate = false) {
+    if constexpr (requires { act.negativeSlope(); }) {
+      if constexpr (!Act::hasCurvature) return {kind, act.negativeSlope(), sign, ld, sums, accumulate};
+    }
+    return {};
+  }
   bool curvatureAt(Eigen::Index l) const {
     return l + 1 == numLayers() ? OutputAct::hasCurvature : HiddenAct::hasCurvature;
   }

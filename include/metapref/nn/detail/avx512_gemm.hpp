@@ -51,6 +51,25 @@ enum class Start { Zero, Load, Bias };
 inline __mmask16 laneMask(long n) { return n >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << n) - 1u); }
 
 /**
+ * Element-wise work on a tile's accumulators before they are stored, for the piecewise-linear
+ * activations f(z) = z > 0 ? z : s z (ReLU s = 0, leaky ReLU, identity s = 1):
+ *  - Slope: c <- f(c) (a layer's activation);
+ *  - SlopeDerivative: c <- c f'(.) with f' = 1 where a > 0 and s elsewhere, read from the matrix a
+ *    of C's shape (the activation's output), then sums[j] (+)= sum_i c_ij when sums is given.
+ * The comparisons are "not greater than" (unordered), as the scalar a > 0 ? ... : ... is.
+ */
+struct Epilogue {
+  enum class Kind { None, Slope, SlopeDerivative };
+  Kind kind = Kind::None;
+  float slope = 0.0f;
+  const float* a = nullptr;  //!< SlopeDerivative: element (i, j) at a[i + j * lda]
+  long lda = 0;
+  float* sums = nullptr;     //!< SlopeDerivative: n column sums, or null
+  bool accumulate = false;   //!< add to sums rather than write them (first row tile)
+};
+inline constexpr Epilogue kNoEpilogue{};
+
+/**
  * C(0:rows, 0:NC) = start + sum_{k < depth} A(:, k) B(k, :) with A(i, k) = a[i + k * sa] and
  * B(k, j) = b[k * bk + j * bj]; rows = 16 (V - 1) + popcount(last).  Lanes outside `last` are
  * neither read nor written.  Never inlined: inside a larger function the compiler runs out of
@@ -58,7 +77,8 @@ inline __mmask16 laneMask(long n) { return n >= 16 ? __mmask16(0xFFFF) : __mmask
  */
 template <int V, int NC>
 [[gnu::noinline]] inline void tile(const float* __restrict a, long sa, const float* __restrict b, long bk, long bj, long depth,
-                 float* __restrict c, long ldc, Start start, const float* __restrict bias, __mmask16 last) {
+                 float* __restrict c, long ldc, Start start, const float* __restrict bias, __mmask16 last,
+                 const Epilogue& e, long i0, long j0) {
   __m512 acc[NC][V];
   METAPREF_AVX512_UNROLL
   for (int j = 0; j < NC; ++j) {
@@ -84,6 +104,28 @@ template <int V, int NC>
       for (int v = 0; v < V; ++v) acc[j][v] = _mm512_fmadd_ps(av[v], bv, acc[j][v]);
     }
   }
+  if (e.kind != Epilogue::Kind::None) {
+    const __m512 zero = _mm512_setzero_ps(), s = _mm512_set1_ps(e.slope);
+    const bool derivative = e.kind == Epilogue::Kind::SlopeDerivative;
+    METAPREF_AVX512_UNROLL
+    for (int j = 0; j < NC; ++j) {
+      __m512 sum = zero;
+      METAPREF_AVX512_UNROLL
+      for (int v = 0; v < V; ++v) {
+        const __mmask16 lanes = v + 1 < V ? __mmask16(0xFFFF) : last;
+        // the lanes whose slope is s: a <= 0 (derivative) or c <= 0 (activation)
+        const __m512 sign = derivative ? _mm512_maskz_loadu_ps(lanes, e.a + i0 + (j0 + j) * e.lda + 16 * v) : acc[j][v];
+        const __mmask16 neg = _mm512_cmp_ps_mask(sign, zero, _CMP_NGT_UQ);
+        acc[j][v] = _mm512_mask_mul_ps(acc[j][v], neg, acc[j][v], s);
+        sum = _mm512_add_ps(sum, _mm512_maskz_mov_ps(lanes, acc[j][v]));
+      }
+      if (derivative && e.sums != nullptr) {
+        float& out = e.sums[j0 + j];
+        const float total = _mm512_reduce_add_ps(sum);
+        out = i0 == 0 && !e.accumulate ? total : out + total;
+      }
+    }
+  }
   METAPREF_AVX512_UNROLL
   for (int j = 0; j < NC; ++j)
     METAPREF_AVX512_UNROLL
@@ -93,14 +135,14 @@ template <int V, int NC>
 // tile<V, NC> for a run-time number of columns 1 <= cols <= NC.
 template <int V, int NC>
 inline void tileUpTo(long cols, const float* a, long sa, const float* b, long bk, long bj, long depth, float* c,
-                     long ldc, Start start, const float* bias, __mmask16 last) {
+                     long ldc, Start start, const float* bias, __mmask16 last, const Epilogue& e, long i0, long j0) {
   if constexpr (NC > 1) {
     if (cols < NC) {
-      tileUpTo<V, NC - 1>(cols, a, sa, b, bk, bj, depth, c, ldc, start, bias, last);
+      tileUpTo<V, NC - 1>(cols, a, sa, b, bk, bj, depth, c, ldc, start, bias, last, e, i0, j0);
       return;
     }
   }
-  tile<V, NC>(a, sa, b, bk, bj, depth, c, ldc, start, bias, last);
+  tile<V, NC>(a, sa, b, bk, bj, depth, c, ldc, start, bias, last, e, i0, j0);
 }
 
 /**
@@ -117,15 +159,16 @@ inline long tileRows(long remaining) {
 inline long tileCols(long rows) { return rows > 32 ? 8 : rows > 16 ? 12 : 16; }
 
 inline void anyTile(long rows, long cols, const float* a, long sa, const float* b, long bk, long bj, long depth,
-                    float* c, long ldc, Start start, const float* bias) {
+                    float* c, long ldc, Start start, const float* bias, const Epilogue& e = kNoEpilogue, long i0 = 0,
+                    long j0 = 0) {
   const long vectors = (rows + 15) / 16;
   const __mmask16 last = laneMask(rows - 16 * (vectors - 1));
   if (vectors == 3)
-    tileUpTo<3, 8>(cols, a, sa, b, bk, bj, depth, c, ldc, start, bias, last);
+    tileUpTo<3, 8>(cols, a, sa, b, bk, bj, depth, c, ldc, start, bias, last, e, i0, j0);
   else if (vectors == 2)
-    tileUpTo<2, 12>(cols, a, sa, b, bk, bj, depth, c, ldc, start, bias, last);
+    tileUpTo<2, 12>(cols, a, sa, b, bk, bj, depth, c, ldc, start, bias, last, e, i0, j0);
   else
-    tileUpTo<1, 16>(cols, a, sa, b, bk, bj, depth, c, ldc, start, bias, last);
+    tileUpTo<1, 16>(cols, a, sa, b, bk, bj, depth, c, ldc, start, bias, last, e, i0, j0);
 }
 
 /**
@@ -143,13 +186,14 @@ struct Term {
 };
 
 /**
- * C (m x n, column-major, leading dimension ldc) = start + sum of the terms, in strips of 48 rows.
- * After each strip `strip(i0, rows)` is called while the strip is still in cache (activation,
- * derivative and column sums there).  `bias` (n values) is read when start is Start::Bias.
+ * C (m x n, column-major, leading dimension ldc) = start + sum of the terms, in strips of rows:
+ * after each strip of at least kStripRows rows (or the rest) `strip(i0, rows)` is called while
+ * it is still in cache (element-wise work there).  `bias` (n values) is read when start is
+ * Start::Bias.  The epilogue, if any, runs on each tile after its last term.
  */
 template <class Strip>
 void product(long m, long n, const Term* terms, int count, float* c, long ldc, Start start, const float* bias,
-             Strip&& strip) {
+             Strip&& strip, const Epilogue& epilogue = kNoEpilogue) {
   long done = 0;  // rows handed to strip()
   for (long i0 = 0, rows = 0; i0 < m; i0 += rows) {
     rows = tileRows(m - i0);
@@ -158,12 +202,12 @@ void product(long m, long n, const Term* terms, int count, float* c, long ldc, S
       const long cols = std::min(width, n - j0);
       float* ct = c + i0 + j0 * ldc;
       const float* bt = bias != nullptr ? bias + j0 : nullptr;
-      if (count == 0) anyTile(rows, cols, nullptr, 0, nullptr, 0, 0, 0, ct, ldc, start, bt);
+      if (count == 0) anyTile(rows, cols, nullptr, 0, nullptr, 0, 0, 0, ct, ldc, start, bt, epilogue, i0, j0);
       for (int t = 0; t < count; ++t) {
         const Term& x = terms[t];
         const bool empty = x.depth == 0;  // its operands may be null
         anyTile(rows, cols, empty ? nullptr : x.a + i0, x.lda, empty ? nullptr : x.b + j0 * x.bj, x.bk, x.bj, x.depth,
-                ct, ldc, t == 0 ? start : Start::Load, bt);
+                ct, ldc, t == 0 ? start : Start::Load, bt, t + 1 == count ? epilogue : kNoEpilogue, i0, j0);
       }
     }
     if (i0 + rows - done >= kStripRows || i0 + rows == m) {

@@ -109,6 +109,26 @@ struct TransposedTerm {
 };
 
 /**
+ * Element-wise work after a layer product that stripProduct() may do inside its tiles instead of
+ * calling strip(), for a piecewise-linear f(z) = z > 0 ? z : s z (s = slope):
+ *   Activation: C <- f(C);
+ *   Derivative: C <- C . f', with f' = 1 where sign > 0 and s elsewhere (sign: a matrix of C's
+ *   shape, the activation's output), then columnSums (+)= C^T 1 when columnSums is given.
+ * It is used by the AVX-512 kernels (float); otherwise strip() does all the work, so strip()
+ * must always do the same work itself.
+ */
+template <class S>
+struct FusedWork {
+  enum class Kind { None, Activation, Derivative };
+  Kind kind = Kind::None;
+  double slope = 0.0;
+  const S* sign = nullptr;
+  Eigen::Index ldSign = 0;
+  S* columnSums = nullptr;
+  bool accumulate = false;  //!< add to columnSums instead of writing them
+};
+
+/**
  * C (rows x cols, column-major, leading dimension ldc) = start + sum_t A_t op(B_t), where start is
  * the bias row broadcast over the rows (bias != nullptr) or zero, then strip(i0, n) for row
  * strips [i0, i0 + n) covering C in order: element-wise work on a strip runs while it is in
@@ -116,7 +136,7 @@ struct TransposedTerm {
  */
 template <class S, class Strip>
 void stripProduct(S* c, Eigen::Index rows, Eigen::Index cols, Eigen::Index ldc, const S* bias,
-                  std::initializer_list<StripTerm<S>> terms, Strip&& strip) {
+                  std::initializer_list<StripTerm<S>> terms, Strip&& strip, [[maybe_unused]] const FusedWork<S>& fused = {}) {
 #ifdef METAPREF_HAVE_AVX512_KERNELS
   if constexpr (std::is_same_v<S, float>) {
     if (terms.size() <= 4) {
@@ -125,8 +145,20 @@ void stripProduct(S* c, Eigen::Index rows, Eigen::Index cols, Eigen::Index ldc, 
       for (const auto& x : terms)
         t[count++] = {x.a, static_cast<long>(x.lda), x.b, x.transposeB ? static_cast<long>(x.ldb) : 1,
                       x.transposeB ? 1 : static_cast<long>(x.ldb), static_cast<long>(x.depth)};
-      avx512::product(rows, cols, t, count, c, ldc, bias != nullptr ? avx512::Start::Bias : avx512::Start::Zero,
-                      bias, strip);
+      const auto start = bias != nullptr ? avx512::Start::Bias : avx512::Start::Zero;
+      if (fused.kind == FusedWork<S>::Kind::None) {
+        avx512::product(rows, cols, t, count, c, ldc, start, bias, strip);
+      } else {
+        avx512::Epilogue e;
+        e.kind = fused.kind == FusedWork<S>::Kind::Activation ? avx512::Epilogue::Kind::Slope
+                                                              : avx512::Epilogue::Kind::SlopeDerivative;
+        e.slope = static_cast<float>(fused.slope);
+        e.a = fused.sign;
+        e.lda = static_cast<long>(fused.ldSign);
+        e.sums = fused.columnSums;
+        e.accumulate = fused.accumulate;
+        avx512::product(rows, cols, t, count, c, ldc, start, bias, [](long, long) {}, e);
+      }
       return;
     }
   }
