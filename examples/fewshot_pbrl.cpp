@@ -250,6 +250,7 @@ struct GoalRange {
 
 //! The documented goal ranges that the environments' setTask() does not check themselves.
 std::vector<GoalRange> goalRanges(const std::string& env) {
+  using metapref::PandaPush;
   using metapref::PandaReach;
   if (env == "reacher") return {{"reacher angle theta", 0.0, 2 * std::numbers::pi}};  // rho: setTask()
   if (env == "cheetah_velocity") return {{"cheetah_velocity target velocity (m/s)", 0.25, 2.75}};
@@ -258,8 +259,8 @@ std::vector<GoalRange> goalRanges(const std::string& env) {
             {"panda_reach gy (the authors' goal box)", PandaReach::goalLow().y(), PandaReach::goalHigh().y()},
             {"panda_reach gz (the authors' goal box)", PandaReach::goalLow().z(), PandaReach::goalHigh().z()}};
   if (env == "panda_push")
-    return {{"panda_push gx (the region of the authors' goals)", 0.25, 0.65},
-            {"panda_push gy (the region of the authors' goals)", -0.35, 0.35}};
+    return {{"panda_push gx (the region of the authors' goals)", PandaPush::goalLow().x(), PandaPush::goalHigh().x()},
+            {"panda_push gy (the region of the authors' goals)", PandaPush::goalLow().y(), PandaPush::goalHigh().y()}};
   return {};  // point_mass, point_mass_barrier: their setTask() checks the documented ranges
 }
 

@@ -279,6 +279,23 @@ TEST_CASE("PandaPush: in episodes the finger never enters the block; the expert 
   CHECK(f.train.size() == 16);
   CHECK(f.evaluation == Task{0.35, 0.3});
   CHECK(f.validation[0] == Task{0.35, -0.3});
+  // Every goal of the family lies in the documented goal region, and the training grid spans it.
+  std::vector<Task> all = f.train;
+  all.insert(all.end(), f.validation.begin(), f.validation.end());
+  all.push_back(f.evaluation);
+  Eigen::Vector2d seenLow = Eigen::Vector2d::Constant(1e9), seenHigh = Eigen::Vector2d::Constant(-1e9);
+  for (const Task& t : all)
+    for (int i = 0; i < 2; ++i) {
+      CHECK(t[static_cast<std::size_t>(i)] >= PandaPush::goalLow()(i));
+      CHECK(t[static_cast<std::size_t>(i)] <= PandaPush::goalHigh()(i));
+    }
+  for (const Task& t : f.train)
+    for (int i = 0; i < 2; ++i) {
+      seenLow(i) = std::min(seenLow(i), t[static_cast<std::size_t>(i)]);
+      seenHigh(i) = std::max(seenHigh(i), t[static_cast<std::size_t>(i)]);
+    }
+  CHECK((seenLow - PandaPush::goalLow()).norm() < 1e-12);
+  CHECK((seenHigh - PandaPush::goalHigh()).norm() < 1e-12);
   Rng rng(7);
   int success = 0, episodes = 0;
   std::vector<Task> goals = f.train;

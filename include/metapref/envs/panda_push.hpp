@@ -102,6 +102,10 @@ class PandaPush {
     setTask(taskFamily().evaluation);
   }
 
+  //! The region spanned by the authors' push goals (the 4 x 4 training grid), lower and upper corner.
+  static Eigen::Vector2d goalLow() { return {0.25, -0.35}; }
+  static Eigen::Vector2d goalHigh() { return {0.65, 0.35}; }
+
   //! 16 training goals, validation {(0.35, -0.3), (0.55, 0.25), (0.45, -0.2)}, evaluation (0.35, 0.3).
   static TaskFamily taskFamily() {
     TaskFamily f;
