@@ -264,6 +264,10 @@ TEST_CASE("PreferenceRLOptions: bad options throw clear errors", "[trainer][erro
   CHECK_THROWS_AS(o.validate(), InvalidArgument);
   // PEBBLE's pre-exploration.
   o = {};
+  o.updatesAfterReset = -1;
+  CHECK_THAT(thrownMessage<InvalidArgument>([&] { o.validate(); }),
+             Catch::Matchers::Contains("updatesAfterReset, expected >= 0, got -1"));
+  o.updatesAfterReset = 100;
   o.preExplorationSteps = -1;
   CHECK_THAT(thrownMessage<InvalidArgument>([&] { o.validate(); }),
              Catch::Matchers::Contains("preExplorationSteps, expected >= 0, got -1"));
@@ -304,6 +308,7 @@ TEST_CASE("PreferenceRL: PEBBLE's pre-exploration trains on the state-entropy re
   Rng init(1);
   auto o = smallRun();  // W = 100, T = 700, K = 150, M = 4, budget 10
   o.preExplorationSteps = 150;  // E = 250
+  o.updatesAfterReset = 7;
   o.stateEntropy.candidates = 256;
   using T = PreferenceRL<AnyEnvironment, RecordingUpdater, query::UniformSampler, RecordingTeacher>;
   T trainer(pointMassOn({1.0, 0.0}), smallSac(),
@@ -328,10 +333,11 @@ TEST_CASE("PreferenceRL: PEBBLE's pre-exploration trains on the state-entropy re
   // Exactly the 150 updates at steps 101 .. 250 used the intrinsic reward.
   CHECK(trainer.stateEntropy().statistics().count() == 150 * batch);
   CHECK(trainer.preExplorationDone());
-  CHECK(trainer.agent().updates() == 600);
-  CHECK(trainer.agent().actorOptimizer().steps() == 600);
-  // One reset, after step 250's update: the critic optimiser counts only the 450 later steps.
-  CHECK(trainer.agent().criticOptimizer().steps() == 450);
+  // One per step after the warm-up, and the 7 right after the reset.
+  CHECK(trainer.agent().updates() == 607);
+  CHECK(trainer.agent().actorOptimizer().steps() == 607);
+  // One reset, after step 250's update: the critic optimiser counts only the 7 + 450 later steps.
+  CHECK(trainer.agent().criticOptimizer().steps() == 457);
   // The first session comes at the end of the phase; the accounting is unchanged.
   CHECK(sessionSteps == std::vector<std::int64_t>{250, 400, 550});
   CHECK(sizes == std::vector<std::size_t>{4, 4, 2});

@@ -15,9 +15,10 @@
  *      state-entropy reward (rl/state_entropy.hpp; optional, P = 0 by default), then on the
  *      learned reward (or on the true reward for the SAC oracle, which has no updater and asks
  *      no queries).  At the end of step E, after its update, the critics, their targets and
- *      the critic optimiser are reset (Sac::resetCritic), so the learned-reward updates from
- *      step E+1 on start from fresh critics.  This is B-Pref's order at that step (first
- *      session and reward learning, then the critic reset, then learned-reward updates);
+ *      the critic optimiser are reset (Sac::resetCritic) and `updatesAfterReset` learned-reward
+ *      updates follow at once (B-Pref's reset_update), so training from step E+1 on starts
+ *      from fresh critics.  This is B-Pref's order at that step (first session and reward
+ *      learning, then the critic reset, then learned-reward updates);
  *   4. every `evalEvery` steps, a deterministic evaluation on the true reward, appended to
  *      metrics.csv; every `checkpointEvery` steps and after every session, a checkpoint.
  *
@@ -81,6 +82,9 @@ struct PreferenceRLOptions {
    * critics are reset.  Needs W + P < totalSteps.
    */
   std::int64_t preExplorationSteps = 0;
+  //! SAC updates on the learned (or true) reward right after the critic reset that ends the
+  //! pre-exploration, before the next step (B-Pref's reset_update = 100); only with P > 0, >= 0.
+  std::int64_t updatesAfterReset = 100;
   //! k and subset size of the intrinsic reward; its threads are at least the agent's (results do
   //! not depend on them).
   rl::StateEntropyReward::Options stateEntropy{};
@@ -110,6 +114,7 @@ struct PreferenceRLOptions {
     if (totalSteps < 1) detail::fail(where, "totalSteps", ">= 1", totalSteps);
     if (warmupSteps < 0) detail::fail(where, "warmupSteps", ">= 0", warmupSteps);
     if (preExplorationSteps < 0) detail::fail(where, "preExplorationSteps", ">= 0", preExplorationSteps);
+    if (updatesAfterReset < 0) detail::fail(where, "updatesAfterReset", ">= 0", updatesAfterReset);
     if (preExplorationSteps > 0 &&
         (preExplorationSteps >= totalSteps || warmupSteps >= totalSteps - preExplorationSteps))
       detail::fail(where, "preExplorationSteps",
@@ -358,15 +363,15 @@ class PreferenceRL {
       if (t_ > options_.warmupSteps && buffer_.size() >= 1) {
         if (t_ <= options_.preExplorationEnd())
           agent_.update(buffer_, entropy_, rng_);
-        else if (source_)
-          agent_.update(buffer_, *source_, rng_);
         else
-          agent_.update(buffer_, trueReward_, rng_);
+          updateOnTaskReward();
       }
-      // PEBBLE's critic reset ends the pre-exploration (after step E's update).
+      // PEBBLE's critic reset ends the pre-exploration (after step E's update), followed by
+      // B-Pref's extra updates on the task reward.
       if (options_.preExplorationSteps > 0 && !criticReset_ && t_ == options_.preExplorationEnd()) {
         agent_.resetCritic(rng_);
         criticReset_ = true;
+        for (std::int64_t u = 0; u < options_.updatesAfterReset; ++u) updateOnTaskReward();
       }
       // 4. evaluation and checkpoints.
       if (t_ % options_.evalEvery == 0 || t_ == options_.totalSteps) {
@@ -408,6 +413,14 @@ class PreferenceRL {
     m.eval = lastEval_;
     m.wallSeconds = wall_;
     return m;
+  }
+
+  // One agent update on the learned reward, or on the true one for the SAC oracle.
+  void updateOnTaskReward() {
+    if (source_)
+      agent_.update(buffer_, *source_, rng_);
+    else
+      agent_.update(buffer_, trueReward_, rng_);
   }
 
   void evaluateNow() {
@@ -512,6 +525,7 @@ class PreferenceRL {
             {"seed", num(o.seed)},
             {"warmupSteps", num(o.warmupSteps)},
             {"preExplorationSteps", num(o.preExplorationSteps)},
+            {"updatesAfterReset", num(o.preExplorationSteps > 0 ? o.updatesAfterReset : 0)},
             {"stateEntropy.k", num(o.stateEntropy.k)},
             {"stateEntropy.candidates", num(o.stateEntropy.candidates)},
             {"stateEntropy.minStd", num(o.stateEntropy.minStd)},
