@@ -632,6 +632,15 @@ TEST_CASE("EnvironmentRegistry: builds by name, copies deeply, rejects unknown n
              [] { return PointMass::taskFamily(); });
   CHECK(custom.make("short_point_mass").maxEpisodeSteps() == 10);
   CHECK_FALSE(custom.contains("reacher"));
+
+  // Per-family defaults: the barrier task has the paper's own schedule and SAC-replay data.
+  const FamilyDefaults& barrier = reg.defaults("point_mass_barrier");
+  CHECK(barrier.data == OfflineData::SacReplay);
+  CHECK(barrier.queries == 200);
+  CHECK(barrier.perSession == 5);
+  CHECK(barrier.sessionEvery == 10000);
+  CHECK(reg.defaults("point_mass").data == OfflineData::Behaviour);
+  CHECK(reg.defaults("point_mass").queries == 36);
 }
 
 TEST_CASE("Options: validate() rejects bad constants", "[envs]") {

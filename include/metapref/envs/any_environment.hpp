@@ -262,13 +262,31 @@ struct FamilyDefaults {
   }
 
   /**
-   * Point mass (and the barrier variant): the authors' DM Control settings.  Uniform random data,
+   * Point mass: the authors' DM Control settings.  Uniform random data,
    * 25000 steps and 4000 / 1000 comparisons per train / validation task, support and query 24,
    * validation every 250 outer steps over 10 meta-batches; SAC 2 x 256; the human point-mass
    * schedule (36 queries, 6 per session every 20000 steps, 250000 steps); evaluation every 8000
    * steps; reward scale 2, shift -2.
    */
   static FamilyDefaults pointMass() { return {}; }
+  /**
+   * Point mass with a barrier: the paper's kind of data (SAC replay buffers; the paper has 10
+   * training goals, PointMassBarrier::taskFamily() 16) and its feedback schedule (200 queries, 5
+   * per session every 10000 steps).  The paper trains each agent
+   * for 100000 steps and draws 40000 comparisons per task; sized to a budget here as for the
+   * cheetah: 25000 steps per goal (5000 random, then 20000 SAC updates of 2 x 256 networks) and
+   * 4000 comparisons per task.  Everything else as the point mass.
+   */
+  static FamilyDefaults pointMassBarrier() {
+    FamilyDefaults d;
+    d.data = OfflineData::SacReplay;
+    d.stepsPerTask = 25000;
+    d.sacWarmupSteps = 5000;
+    d.queries = 200;
+    d.perSession = 5;
+    d.sessionEvery = 10000;
+    return d;
+  }
   //! Reacher: as the point mass with the human reacher schedule (48 queries, 8 per session).
   static FamilyDefaults reacher() {
     FamilyDefaults d;
@@ -385,7 +403,7 @@ class EnvironmentRegistry {
   static EnvironmentRegistry builtin() {
     EnvironmentRegistry r;
     r.add<PointMass>(FamilyDefaults::pointMass());
-    r.add<PointMassBarrier>(FamilyDefaults::pointMass());
+    r.add<PointMassBarrier>(FamilyDefaults::pointMassBarrier());
     r.add<Reacher>(FamilyDefaults::reacher());
     r.add<Cheetah>(FamilyDefaults::cheetahVelocity());
     r.add<PandaReach>(FamilyDefaults::pandaReach());
