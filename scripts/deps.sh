@@ -23,4 +23,4 @@ metapref_need_packages() {
     exit 1
   fi
 }
-METAPREF_BUILD_PACKAGES=(cmake make g++ clang libclang-rt-14-dev libeigen3-dev catch2 libbenchmark-dev libcli11-dev nlohmann-json3-dev libcpp-httplib-dev pkg-config chromium fonts-dejavu-core nodejs npm tmux)
+METAPREF_BUILD_PACKAGES=(cmake make ninja-build g++ clang libclang-rt-14-dev libeigen3-dev catch2 libbenchmark-dev libcli11-dev nlohmann-json3-dev libcpp-httplib-dev pkg-config chromium fonts-dejavu-core nodejs npm tmux)

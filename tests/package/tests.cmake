@@ -32,8 +32,11 @@ if(METAPREF_INSTALL)
       -DCONSUMER=${CMAKE_CURRENT_LIST_DIR}/subdir_consumer
       -DWORK=${CMAKE_CURRENT_BINARY_DIR}/package/add_subdirectory
       -P ${CMAKE_CURRENT_LIST_DIR}/run_package_test.cmake)
+  # COST: ctest starts these long ones first (they configure and build a consumer project).
   set_tests_properties(package.find_package package.add_subdirectory PROPERTIES
     LABELS package TIMEOUT 900)
+  set_tests_properties(package.find_package PROPERTIES COST 50)
+  set_tests_properties(package.add_subdirectory PROPERTIES COST 40)
 endif()
 # The README's code example is the find_package consumer's main.cpp, verbatim.
 add_test(NAME package.readme_example

@@ -1,5 +1,8 @@
-// The add_subdirectory consumer: the headers and Eigen come through metapref::metapref.
-#include <metapref/metapref.hpp>
+// The add_subdirectory consumer: the headers and Eigen come through metapref::metapref.  One small
+// translation unit (two headers, not the umbrella metapref.hpp, which package.find_package's
+// consumer compiles), so that the test spends its time on configuring and linking the project.
+#include <metapref/preference/bradley_terry.hpp>
+#include <metapref/version.hpp>
 
 #include <cmath>
 #include <string_view>
