@@ -95,7 +95,8 @@ def main():
         json.dump(rows, f, indent=1)
         f.write("\n")
     print(f"# machine: {platform.processor() or platform.machine()}, {platform.platform()}; "
-          f"metapref products: {'Eigen + OpenBLAS (EIGEN_USE_BLAS)' if args.blas == 'ON' else 'Eigen'}; "
+          f"metapref products: metapref's AVX-512 kernels where the CPU has them (-march=native), else "
+          f"{'Eigen + OpenBLAS (EIGEN_USE_BLAS)' if args.blas == 'ON' else 'Eigen'}; "
           f"torch {meta.get('torch', '?')} openblas core {meta.get('openblas_corename', '?')}")
     print(f"# wrote {args.out}")
 
