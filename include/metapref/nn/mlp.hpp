@@ -259,16 +259,7 @@ class Mlp {
       Scalar* gb = grad + tensors_[idx(2 * l + 1)].offset;
       // dZ = f'(Z) . dA and gb (+)= dZ^T 1, per strip of rows (dA kept where f'' != 0).
       auto finish = [&](Eigen::Index i0, Eigen::Index rows) {
-        for (Eigen::Index j = 0; j < out; ++j) {
-          Scalar* g = dZ + i0 + j * N;
-          if (curvature) std::copy_n(g, rows, dA + i0 + j * N);
-          if (last)
-            output_.multiplyDerivative(A + i0 + j * N, g, rows);
-          else
-            hidden_.multiplyDerivative(A + i0 + j * N, g, rows);
-          const Scalar sum = Eigen::Map<const Vector>(g, rows).sum();
-          gb[j] = i0 == 0 && !accumulate ? sum : gb[j] + sum;
-        }
+        derivativeOnStrip(l, A, dZ, dA, gb, accumulate, N, i0, rows);
       };
       if (last) {
         ws.dz_[idx(l)].view() = G;
@@ -326,14 +317,7 @@ class Mlp {
       const Scalar* A = ws.a_[idx(l)].data();
       // R{A} = f'(Z) . R{Z}, keeping R{Z} where f'' != 0.
       auto finish = [&](Eigen::Index i0, Eigen::Index rows) {
-        for (Eigen::Index j = 0; j < out; ++j) {
-          Scalar* r = RZ + i0 + j * N;
-          if (curvature) std::copy_n(r, rows, keep + i0 + j * N);
-          if (last)
-            output_.multiplyDerivative(A + i0 + j * N, r, rows);
-          else
-            hidden_.multiplyDerivative(A + i0 + j * N, r, rows);
-        }
+        derivativeOnStrip(l, A, RZ, keep, nullptr, false, N, i0, rows);
       };
       // R{Z} = 1 (V_b)^T + R{A_prev} W + A_prev V_W (R{A_-1} = 0).
       const Fused work = last ? fused(output_, Fused::Kind::Derivative, A, N) : fused(hidden_, Fused::Kind::Derivative, A, N);
@@ -419,6 +403,25 @@ class Mlp {
   }
 
   static std::size_t idx(Eigen::Index i) { return static_cast<std::size_t>(i); }
+  // g <- f_l'(Z_l) . g on rows [i0, i0 + rows) of layer l's N-row outputs (f' read from its
+  // activations A), after copying g to `keep` when given; with `sums`, sums_j (+)= the strip's
+  // column sums (written on the first strip unless accumulate).
+  void derivativeOnStrip(Eigen::Index l, const Scalar* A, Scalar* g, Scalar* keep, Scalar* sums, bool accumulate,
+                         Eigen::Index N, Eigen::Index i0, Eigen::Index rows) const {
+    const bool last = l + 1 == numLayers();
+    for (Eigen::Index j = 0, out = sizes_[idx(l + 1)]; j < out; ++j) {
+      const Eigen::Index o = i0 + j * N;
+      if (keep != nullptr) std::copy_n(g + o, rows, keep + o);
+      if (last)
+        output_.multiplyDerivative(A + o, g + o, rows);
+      else
+        hidden_.multiplyDerivative(A + o, g + o, rows);
+      if (sums != nullptr) {
+        const Scalar sum = Eigen::Map<const Vector>(g + o, rows).sum();
+        sums[j] = i0 == 0 && !accumulate ? sum : sums[j] + sum;
+      }
+    }
+  }
   using Fused = detail::FusedWork<Scalar>;
   // A strip's element-wise work in the form the product kernels can fuse: only for a
   // piecewise-linear activation (negativeSlope()); otherwise none, and the strip does it.
