@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 
 #include "metapref/nn/mlp.hpp"
+#include "metapref/nn/optimizer.hpp"
 #include "../test_support.hpp"
 
 #ifndef METAPREF_HAVE_AVX512_KERNELS
@@ -168,5 +169,38 @@ TEST_CASE("Float networks on AVX-512 kernels agree with the double-precision net
     compareWithDouble<metapref::nn::Tanh>({7, 33, 17, 3}, rows, rng);  // f'' != 0 everywhere: strips, not fused
     compareWithDouble<metapref::nn::ReLU>({39, 64, 50, 4}, rows, rng);
     compareWithDouble<metapref::nn::Identity>({5, 20, 3}, rows, rng);
+  }
+}
+
+// Adam's vector update (nn/detail/avx512_adam.hpp) against the same steps in double, over sizes
+// that leave every tail length, and bit-identical whatever the thread split.
+TEST_CASE("Adam's AVX-512 update matches a double reference and does not depend on threads", "[nn][avx512]") {
+  Rng rng(41);
+  const metapref::nn::Adam<float>::Options o{.learningRate = 1e-2, .beta1 = 0.9, .beta2 = 0.999, .epsilon = 1e-8};
+  for (const Eigen::Index n : {1, 15, 16, 17, 100, 70001}) {
+    const MatF g0 = randomF(n, 3, rng);  // three steps' gradients
+    Eigen::VectorXf theta = randomF(n, 1, rng).col(0), theta2 = theta;
+    Eigen::VectorXd thD = theta.cast<double>(), mD = Eigen::VectorXd::Zero(n), vD = Eigen::VectorXd::Zero(n);
+    metapref::nn::Adam<float> one(o), two(o);
+    for (int t = 1; t <= 3; ++t) {
+      const Eigen::VectorXf g = g0.col(t - 1);
+      one.step(theta, g, 1);
+      two.step(theta2, g, 2);
+      const double bc1 = 1.0 - std::pow(o.beta1, t), bc2 = 1.0 - std::pow(o.beta2, t);
+      for (Eigen::Index i = 0; i < n; ++i) {
+        const double gi = static_cast<double>(g(i));
+        mD(i) = o.beta1 * mD(i) + (1.0 - o.beta1) * gi;
+        vD(i) = o.beta2 * vD(i) + (1.0 - o.beta2) * gi * gi;
+        thD(i) -= o.learningRate / bc1 * mD(i) / (std::sqrt(vD(i) / bc2) + o.epsilon);
+      }
+    }
+    INFO("n = " << n);
+    // Each step moves theta by at most about the learning rate; float rounding of that is ~1e-8.
+    CHECK((theta.cast<double>() - thD).cwiseAbs().maxCoeff() < 1e-5);
+    CHECK((one.firstMoment().cast<double>() - mD).cwiseAbs().maxCoeff() < 1e-6);
+    CHECK((one.secondMoment().cast<double>() - vD).cwiseAbs().maxCoeff() < 1e-6);
+    CHECK(theta == theta2);
+    CHECK(one.firstMoment() == two.firstMoment());
+    CHECK(one.secondMoment() == two.secondMoment());
   }
 }

@@ -9,12 +9,14 @@
 #include <cmath>
 #include <cstdint>
 #include <string>
+#include <type_traits>
 
 #include <Eigen/Core>
 
 #include "metapref/core/check.hpp"
 #include "metapref/core/file.hpp"
 #include "metapref/core/parallel.hpp"
+#include "metapref/nn/detail/avx512_adam.hpp"
 
 namespace metapref::nn {
 
@@ -126,6 +128,13 @@ class Adam {
     S* m = m_.data();
     S* v = v_.data();
     auto block = [&](Eigen::Index begin, Eigen::Index end) {
+#ifdef METAPREF_HAVE_AVX512_KERNELS
+      if constexpr (std::is_same_v<S, float>) {
+        detail::avx512::adamUpdate(end - begin, th + begin, gr + begin, m + begin, v + begin, b1, b2, stepSize,
+                                   invSqrtBc2, eps);
+        return;
+      }
+#endif
       for (Eigen::Index i = begin; i < end; ++i) {
         m[i] = b1 * m[i] + (S(1) - b1) * gr[i];
         v[i] = b2 * v[i] + (S(1) - b2) * gr[i] * gr[i];
