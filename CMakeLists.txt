@@ -63,6 +63,12 @@ if(METAPREF_SANITIZE)
   target_compile_options(metapref_dev INTERFACE -fsanitize=address,undefined -fno-sanitize-recover=undefined
     -fno-omit-frame-pointer -O1 -g)
   target_link_options(metapref_dev INTERFACE -fsanitize=address,undefined)
+  # The AVX-512 kernels (dispatched at run time) cost clang about 80 s more per instrumented
+  # test; the sanitizer build leaves them out of everything but the targets that set
+  # METAPREF_KEEP_AVX512_KERNELS (test_avx512_kernels, which checks them and the networks on
+  # them under ASan/UBSan).  The Release build runs every test on them.
+  target_compile_definitions(metapref_dev INTERFACE
+    $<$<NOT:$<BOOL:$<TARGET_PROPERTY:METAPREF_KEEP_AVX512_KERNELS>>>:METAPREF_NO_AVX512_KERNELS>)
 endif()
 if(METAPREF_USE_BLAS)
   # Eigen's documented external-BLAS path for our own programs (benchmarks, examples): set

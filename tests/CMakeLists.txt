@@ -77,6 +77,9 @@ function(metapref_add_test name)
     add_library(${name}_clang_check OBJECT ${ARGN})
     metapref_test_settings(${name}_clang_check)
     target_link_libraries(${name}_clang_check PRIVATE metapref_test_compile_check)
+    # With the AVX-512 kernels, which the sanitizer build leaves out elsewhere: clang's check of
+    # their target("avx512f") functions in a translation unit built for plain x86-64.
+    set_target_properties(${name}_clang_check PROPERTIES METAPREF_KEEP_AVX512_KERNELS ON)
     set(_run ${CMAKE_COMMAND} -DBUILD_DIR=${CMAKE_BINARY_DIR} -DTARGET=${name} -DCONFIG=$<CONFIG>
       -DEXE=$<TARGET_FILE:${name}>)
     add_test(NAME ${name} COMMAND ${_run} -P ${PROJECT_SOURCE_DIR}/cmake/metapref_build_and_run.cmake)

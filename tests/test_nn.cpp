@@ -321,3 +321,73 @@ TEST_CASE("Mlp and optimisers: bad input throws clear errors", "[nn][errors]") {
   Eigen::VectorXd p = Eigen::VectorXd::Zero(3);
   CHECK_THROWS_AS(adam.step(p, Eigen::VectorXd::Zero(4)), DimensionError);
 }
+
+namespace {
+
+// Float forward outputs, parameter gradient, Hessian-vector product and one Adam step of the
+// reward model's network shape, on whichever arithmetic is active now.
+struct FloatRun {
+  Eigen::VectorXf y, g, hv, adamTheta;
+};
+FloatRun floatRun() {
+  Rng rng(23);
+  nn::Mlp<float, nn::LeakyReLU, nn::Tanh> net({43, 256, 256, 256, 1});
+  const Eigen::VectorXf theta = (0.06 * test::randomMatrix(net.numParams(), 1, rng)).cast<float>().col(0);
+  const Eigen::VectorXf v = test::randomMatrix(net.numParams(), 1, rng).cast<float>().col(0);
+  const Eigen::MatrixXf X = test::randomMatrix(200, 43, rng).cast<float>();
+  const Eigen::MatrixXf G = test::randomMatrix(200, 1, rng).cast<float>();
+  decltype(net)::Workspace ws;
+  FloatRun r;
+  net.forward(theta, X, ws);
+  r.y = ws.output().col(0);
+  r.g.resize(net.numParams());
+  r.hv.resize(net.numParams());
+  net.backwardUnchecked(theta.data(), X, G, r.g.data(), ws, false);
+  net.hvpUnchecked(theta.data(), X, v.data(), r.hv.data(), ws, [](const auto& RY, auto& RG) { RG = 0.7f * RY; });
+  r.adamTheta = theta;
+  nn::Adam<float> adam({.learningRate = 1e-2});
+  adam.step(r.adamTheta, r.g);
+  return r;
+}
+
+}  // namespace
+
+// Where the CPU runs AVX-512 the float networks use metapref's kernels without any compile flag
+// (nn/kernels.hpp); switched off, they use Eigen's products.  Both must agree to float rounding,
+// and the switch must really change the arithmetic.
+TEST_CASE("Float networks and Adam agree with the AVX-512 kernels on and off", "[nn][kernels]") {
+  if (!nn::avx512KernelsAvailable()) {
+    WARN("no AVX-512 kernels in this build or on this CPU: checking the switch's refusal only");
+    CHECK_FALSE(nn::avx512KernelsActive());
+    CHECK_THROWS_WITH(nn::useAvx512Kernels(true), Contains("metapref::nn::useAvx512Kernels()") && Contains("on"));
+    CHECK_NOTHROW(nn::useAvx512Kernels(false));
+    CHECK_FALSE(nn::avx512KernelsActive());
+    return;
+  }
+  const bool before = nn::avx512KernelsActive();
+  nn::useAvx512Kernels(true);
+  REQUIRE(nn::avx512KernelsActive());
+  const FloatRun on = floatRun();
+  nn::useAvx512Kernels(false);
+  REQUIRE_FALSE(nn::avx512KernelsActive());
+  const FloatRun off = floatRun();
+  nn::useAvx512Kernels(before);
+  auto rel = [](const Eigen::VectorXf& a, const Eigen::VectorXf& b) {
+    return test::relativeError(a.cast<double>(), b.cast<double>());
+  };
+  CHECK(rel(on.y, off.y) < 1e-5);
+  CHECK(rel(on.g, off.g) < 2e-5);
+  CHECK(rel(on.hv, off.hv) < 2e-5);
+  CHECK(rel(on.adamTheta, off.adamTheta) < 1e-6);
+  // Sums of 256 products in another order: some bits differ if the kernels really ran.
+  CHECK(on.g != off.g);
+}
+
+// The ctest entry test_nn.kernels_env runs this with METAPREF_NO_AVX512_KERNELS=1 set.
+TEST_CASE("The environment variable METAPREF_NO_AVX512_KERNELS starts the kernels off", "[.kernels_env]") {
+  CHECK_FALSE(nn::avx512KernelsActive());
+  if (nn::avx512KernelsAvailable()) {
+    nn::useAvx512Kernels(true);
+    CHECK(nn::avx512KernelsActive());
+  }
+}

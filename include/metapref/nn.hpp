@@ -9,6 +9,7 @@
 #include "metapref/nn/concepts.hpp"
 #include "metapref/nn/ensemble.hpp"
 #include "metapref/nn/init.hpp"
+#include "metapref/nn/kernels.hpp"
 #include "metapref/nn/mlp.hpp"
 #include "metapref/nn/optimizer.hpp"
 

@@ -130,9 +130,11 @@ class Adam {
     auto block = [&](Eigen::Index begin, Eigen::Index end) {
 #ifdef METAPREF_HAVE_AVX512_KERNELS
       if constexpr (std::is_same_v<S, float>) {
-        detail::avx512::adamUpdate(end - begin, th + begin, gr + begin, m + begin, v + begin, b1, b2, stepSize,
-                                   invSqrtBc2, eps);
-        return;
+        if (detail::avx512::enabled()) {
+          detail::avx512::adamUpdate(end - begin, th + begin, gr + begin, m + begin, v + begin, b1, b2, stepSize,
+                                     invSqrtBc2, eps);
+          return;
+        }
       }
 #endif
       for (Eigen::Index i = begin; i < end; ++i) {

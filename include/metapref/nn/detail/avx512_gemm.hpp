@@ -3,9 +3,11 @@
  * @brief Single-precision matrix products for AVX-512 CPUs, shaped for the networks' layers.
  *        MIT License.
  *
- * Compiled only when the translation unit targets AVX-512 (`__AVX512F__`, for example with
- * -march=native on such a CPU) and METAPREF_NO_AVX512_KERNELS is not defined; otherwise
- * nn/detail/gemm.hpp uses Eigen's products (or the external BLAS behind them).
+ * Compiled with GCC or clang for x86-64 unless METAPREF_NO_AVX512_KERNELS is defined.  The
+ * functions carry `target("avx512f")`, so a translation unit built for any x86-64 CPU contains
+ * them, and nn/detail/gemm.hpp calls them only when enabled() is true: the CPU (and the operating
+ * system) runs AVX-512 and nobody switched them off (nn/kernels.hpp); otherwise it uses Eigen's
+ * products (or the external BLAS behind them).  No compile flag is needed.
  *
  * A product is computed in tiles of 48 x 8 entries of C held in 24 vector registers:
  *   C(i0:i0+48, j0:j0+8) = start + sum_k A(i0:i0+48, k) B(k, j0:j0+8),
@@ -23,13 +25,16 @@
 #ifndef METAPREF_NN_DETAIL_AVX512_GEMM_HPP
 #define METAPREF_NN_DETAIL_AVX512_GEMM_HPP
 
-#if defined(__AVX512F__) && !defined(METAPREF_NO_AVX512_KERNELS)
+#if !defined(METAPREF_NO_AVX512_KERNELS) && defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #define METAPREF_HAVE_AVX512_KERNELS 1
 
 #include <immintrin.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cstdint>
+#include <cstdlib>
+#include <cstring>
 
 // Every loop over the 24 accumulators must be unrolled, or they live in memory, not registers.
 #if defined(__clang__)
@@ -37,8 +42,35 @@
 #else
 #define METAPREF_AVX512_UNROLL _Pragma("GCC unroll 16")
 #endif
+//! Compiles a function for AVX-512 whatever the translation unit's target.
+#define METAPREF_AVX512_FN __attribute__((target("avx512f")))
 
 namespace metapref::detail::avx512 {
+
+//! Whether this CPU and operating system run AVX-512F code (checked once).
+inline bool cpuRunsAvx512() {
+  static const bool yes = [] {
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx512f") != 0;
+  }();
+  return yes;
+}
+
+/**
+ * The switch behind enabled(): 1 on, 0 off.  It starts on where the CPU runs AVX-512, unless the
+ * environment variable METAPREF_NO_AVX512_KERNELS is set to anything but "" or "0".
+ */
+inline std::atomic<int>& kernelSwitch() {
+  static std::atomic<int> on{[] {
+    const char* off = std::getenv("METAPREF_NO_AVX512_KERNELS");
+    const bool disabled = off != nullptr && off[0] != '\0' && std::strcmp(off, "0") != 0;
+    return cpuRunsAvx512() && !disabled ? 1 : 0;
+  }()};
+  return on;
+}
+
+//! True when single-precision products go to these kernels.
+inline bool enabled() { return kernelSwitch().load(std::memory_order_relaxed) == 1; }
 
 inline constexpr long kTileRows = 48;    // three 16-float vectors
 inline constexpr long kPanelDepth = 256;  // samples per transposed panel of C = A^T B
@@ -48,7 +80,22 @@ inline constexpr long kStripRows = 192;   // rows per strip() call of product()
 enum class Start { Zero, Load, Bias };
 
 //! Lanes [0, n) of a 16-lane mask, 1 <= n <= 16.
-inline __mmask16 laneMask(long n) { return n >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << n) - 1u); }
+METAPREF_AVX512_FN inline __mmask16 laneMask(long n) { return n >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << n) - 1u); }
+
+/**
+ * Sum of the 16 lanes, as a tree of pairwise sums (lane i + lane i ^ 8, then ^ 4, ^ 2, ^ 1) with
+ * zero-masked single-source permutes: GCC 12 raises -Wmaybe-uninitialized in its own header for
+ * _mm512_reduce_add_ps and _mm512_permutexvar_ps (an undefined pass-through operand).
+ */
+METAPREF_AVX512_FN inline float horizontalSum(__m512 x) {
+  METAPREF_AVX512_UNROLL
+  for (int w = 8; w >= 1; w /= 2) {
+    alignas(64) std::int32_t idx[16];
+    for (int j = 0; j < 16; ++j) idx[j] = j ^ w;
+    x = _mm512_add_ps(x, _mm512_maskz_permutexvar_ps(__mmask16(0xFFFF), _mm512_load_si512(idx), x));
+  }
+  return _mm512_cvtss_f32(x);
+}
 
 /**
  * Element-wise work on a tile's accumulators before they are stored, for the piecewise-linear
@@ -76,7 +123,7 @@ inline constexpr Epilogue kNoEpilogue{};
  * registers for the 24 accumulators and spills them in the inner loop.
  */
 template <int V, int NC>
-[[gnu::noinline]] inline void tile(const float* __restrict a, long sa, const float* __restrict b, long bk, long bj, long depth,
+[[gnu::noinline]] METAPREF_AVX512_FN inline void tile(const float* __restrict a, long sa, const float* __restrict b, long bk, long bj, long depth,
                  float* __restrict c, long ldc, Start start, const float* __restrict bias, __mmask16 last,
                  const Epilogue& e, long i0, long j0) {
   __m512 acc[NC][V];
@@ -121,7 +168,7 @@ template <int V, int NC>
       }
       if (derivative && e.sums != nullptr) {
         float& out = e.sums[j0 + j];
-        const float total = _mm512_reduce_add_ps(sum);
+        const float total = horizontalSum(sum);
         out = i0 == 0 && !e.accumulate ? total : out + total;
       }
     }
@@ -134,7 +181,7 @@ template <int V, int NC>
 
 // tile<V, NC> for a run-time number of columns 1 <= cols <= NC.
 template <int V, int NC>
-inline void tileUpTo(long cols, const float* a, long sa, const float* b, long bk, long bj, long depth, float* c,
+METAPREF_AVX512_FN inline void tileUpTo(long cols, const float* a, long sa, const float* b, long bk, long bj, long depth, float* c,
                      long ldc, Start start, const float* bias, __mmask16 last, const Epilogue& e, long i0, long j0) {
   if constexpr (NC > 1) {
     if (cols < NC) {
@@ -158,7 +205,7 @@ inline long tileRows(long remaining) {
 //! Columns of a tile of `rows` rows: 24 accumulators (16 for a one-vector tile).
 inline long tileCols(long rows) { return rows > 32 ? 8 : rows > 16 ? 12 : 16; }
 
-inline void anyTile(long rows, long cols, const float* a, long sa, const float* b, long bk, long bj, long depth,
+METAPREF_AVX512_FN inline void anyTile(long rows, long cols, const float* a, long sa, const float* b, long bk, long bj, long depth,
                     float* c, long ldc, Start start, const float* bias, const Epilogue& e = kNoEpilogue, long i0 = 0,
                     long j0 = 0) {
   const long vectors = (rows + 15) / 16;
@@ -192,7 +239,7 @@ struct Term {
  * Start::Bias.  The epilogue, if any, runs on each tile after its last term.
  */
 template <class Strip>
-void product(long m, long n, const Term* terms, int count, float* c, long ldc, Start start, const float* bias,
+METAPREF_AVX512_FN void product(long m, long n, const Term* terms, int count, float* c, long ldc, Start start, const float* bias,
              Strip&& strip, const Epilogue& epilogue = kNoEpilogue) {
   long done = 0;  // rows handed to strip()
   for (long i0 = 0, rows = 0; i0 < m; i0 += rows) {
@@ -223,7 +270,7 @@ void product(long m, long n, const Term* terms, int count, float* c, long ldc, S
  * b = 0..3, with two-source permutes only (GCC 12's unpack and 128-bit shuffle intrinsics raise
  * -Wuninitialized false positives in its own header).
  */
-inline void transpose16(__m512 r[16]) {
+METAPREF_AVX512_FN inline void transpose16(__m512 r[16]) {
   METAPREF_AVX512_UNROLL
   for (int b = 0; b < 4; ++b) {
     const int w = 1 << b;
@@ -248,7 +295,7 @@ inline void transpose16(__m512 r[16]) {
  * the transpose of a depth x rows block, rows <= 48, depth <= kPanelDepth.  Lanes i >= rows of a
  * panel row are filled with zeros or left unread by the tiles.
  */
-inline void packTransposed(const float* a, long lda, long depth, long rows, float* panel) {
+METAPREF_AVX512_FN inline void packTransposed(const float* a, long lda, long depth, long rows, float* panel) {
   // 16 features at a time, walking down their columns: 16 sequential streams, prefetched ahead
   // (the activations are usually cold by the time the backward pass reaches them).
   for (long i0 = 0; i0 < rows; i0 += 16) {
@@ -283,7 +330,7 @@ struct TransposedTerm {
   const float* b;
   long ldb;
 };
-inline void productTransposedA(long m, long n, long depth, const TransposedTerm* terms, int count, float* c,
+METAPREF_AVX512_FN inline void productTransposedA(long m, long n, long depth, const TransposedTerm* terms, int count, float* c,
                                long ldc, Start start) {
   if (depth == 0 || count == 0) {
     product(m, n, nullptr, 0, c, ldc, start == Start::Load ? Start::Load : Start::Zero, nullptr, [](long, long) {});
@@ -309,5 +356,5 @@ inline void productTransposedA(long m, long n, long depth, const TransposedTerm*
 
 }  // namespace metapref::detail::avx512
 
-#endif  // __AVX512F__
+#endif  // METAPREF_HAVE_AVX512_KERNELS
 #endif

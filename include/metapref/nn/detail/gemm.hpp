@@ -8,8 +8,8 @@
  * (EIGEN_USE_BLAS, Eigen's documented option) this helper calls ?gemm_ directly with beta = 0
  * or 1, so C is written once; otherwise it uses Eigen's products.
  *
- * On AVX-512 targets (nn/detail/avx512_gemm.hpp) single-precision products use metapref's own
- * kernels instead, and the layer forms below (stripProduct, transposedProduct) fuse the bias,
+ * On CPUs with AVX-512 (nn/detail/avx512_gemm.hpp, checked at run time) single-precision
+ * products use metapref's own kernels instead, and the layer forms below (stripProduct, transposedProduct) fuse the bias,
  * a sum of two products and the element-wise work that follows a product into one pass over C.
  */
 #ifndef METAPREF_NN_DETAIL_GEMM_HPP
@@ -44,19 +44,21 @@ template <bool TransA, bool TransB, class MA, class MB, class MC>
 void gemm(const MA& A, const MB& B, MC&& C, bool accumulate) {
 #ifdef METAPREF_HAVE_AVX512_KERNELS
   if constexpr (std::is_same_v<typename std::remove_reference_t<MC>::Scalar, float> && !(TransA && TransB)) {
-    const long m = C.rows(), n = C.cols(), k = TransA ? A.rows() : A.cols();
-    const auto start = accumulate ? avx512::Start::Load : avx512::Start::Zero;
-    if constexpr (TransA) {
-      const avx512::TransposedTerm t{A.data(), static_cast<long>(A.outerStride()), B.data(),
-                                     static_cast<long>(B.outerStride())};
-      avx512::productTransposedA(m, n, k, &t, 1, C.data(), static_cast<long>(C.outerStride()), start);
-    } else {
-      const long ldb = static_cast<long>(B.outerStride());
-      const avx512::Term t{A.data(), static_cast<long>(A.outerStride()), B.data(), TransB ? ldb : 1,
-                           TransB ? 1 : ldb, k};
-      avx512::product(m, n, &t, 1, C.data(), static_cast<long>(C.outerStride()), start, nullptr, [](long, long) {});
+    if (avx512::enabled()) {
+      const long m = C.rows(), n = C.cols(), k = TransA ? A.rows() : A.cols();
+      const auto start = accumulate ? avx512::Start::Load : avx512::Start::Zero;
+      if constexpr (TransA) {
+        const avx512::TransposedTerm t{A.data(), static_cast<long>(A.outerStride()), B.data(),
+                                       static_cast<long>(B.outerStride())};
+        avx512::productTransposedA(m, n, k, &t, 1, C.data(), static_cast<long>(C.outerStride()), start);
+      } else {
+        const long ldb = static_cast<long>(B.outerStride());
+        const avx512::Term t{A.data(), static_cast<long>(A.outerStride()), B.data(), TransB ? ldb : 1,
+                             TransB ? 1 : ldb, k};
+        avx512::product(m, n, &t, 1, C.data(), static_cast<long>(C.outerStride()), start, nullptr, [](long, long) {});
+      }
+      return;
     }
-    return;
   }
 #endif
 #ifdef EIGEN_USE_BLAS
@@ -132,14 +134,14 @@ struct FusedWork {
  * C (rows x cols, column-major, leading dimension ldc) = start + sum_t A_t op(B_t), where start is
  * the bias row broadcast over the rows (bias != nullptr) or zero, then strip(i0, n) for row
  * strips [i0, i0 + n) covering C in order: element-wise work on a strip runs while it is in
- * cache.  Without AVX-512 kernels the strip is the whole of C.
+ * cache.  Without the AVX-512 kernels the strip is the whole of C.
  */
 template <class S, class Strip>
 void stripProduct(S* c, Eigen::Index rows, Eigen::Index cols, Eigen::Index ldc, const S* bias,
                   std::initializer_list<StripTerm<S>> terms, Strip&& strip, [[maybe_unused]] const FusedWork<S>& fused = {}) {
 #ifdef METAPREF_HAVE_AVX512_KERNELS
   if constexpr (std::is_same_v<S, float>) {
-    if (terms.size() <= 4) {
+    if (terms.size() <= 4 && avx512::enabled()) {
       avx512::Term t[4];
       int count = 0;
       for (const auto& x : terms)
@@ -191,7 +193,7 @@ void transposedProduct(S* c, Eigen::Index rows, Eigen::Index cols, Eigen::Index 
                        bool accumulate, std::initializer_list<TransposedTerm<S>> terms) {
 #ifdef METAPREF_HAVE_AVX512_KERNELS
   if constexpr (std::is_same_v<S, float>) {
-    if (terms.size() <= 4) {
+    if (terms.size() <= 4 && avx512::enabled()) {
       avx512::TransposedTerm t[4];
       int count = 0;
       for (const auto& x : terms)
