@@ -1,16 +1,26 @@
 // Few-Shot smoke run on the point mass (Release only: the executable name ends in _release).
 //
-// A small reward model (2 x 64, E = 3) is meta-trained with second-order MAML on comparisons
-// of the point mass's training goals, then Algorithm 1 runs twice on the held-out evaluation
-// goal (-0.75, 0.8) with the same budget (36 queries, 6 per session), seed and SAC agent
-// (2 x 64, batch 128): once with the few-shot adapter (reset to the meta-learned model and
-// adapt) and once with PEBBLE (continual Adam from a random start).  Few-shot must end with the
-// better evaluation return.
+// A small reward model (2 x 64, E = 3) is meta-trained with second-order MAML (1500 outer steps)
+// on comparisons of the point mass's training goals (10000 random-action steps and 1000
+// comparisons per goal), then Algorithm 1 runs on the held-out evaluation goal (-0.75, 0.8) with
+// the same budget (36 queries, 6 per session every 1000 steps), SAC agent (2 x 64, batch 128)
+// and 30000 steps: with the few-shot adapter (reset to the meta-learned model and adapt) and
+// with PEBBLE (continual Adam from a random start), for four seeds.  Few-shot must end with the
+// better mean evaluation return, and be better in at least two of the four seeds.
 //
-// Observed (Release, g++ 12, fixed seeds; identical for 1 and 2 threads): meta-training reaches a
-// post-adaptation query accuracy of 0.91 on the validation goals; final evaluation return
-// few-shot -79.3 (final goal distance 0.083) versus PEBBLE -130.8 (0.43).  36 s wall and 37 s CPU
-// on 2 cores (230 s wall when the machine was shared at a load average of 10).
+// A single seed is not enough: at this size one run's return is mostly the RL's noise.  The
+// previous version of this test (300 outer steps on 4000 steps and 300 comparisons per goal,
+// 12000 RL steps, seed 7 only) passed by luck: over six seeds few-shot was better in 3 of 6 with
+// Eigen's products and 1 of 6 with the AVX-512 kernels, and SAC on the true reward itself ended
+// near -105 there, no better than either.
+//
+// Observed (Release, g++ 12, fixed seeds; identical for 1 and 2 threads), final evaluation
+// returns over seeds 7-10, few-shot vs PEBBLE:
+//   AVX-512 kernels: -61.6 / -72.0, -91.9 / -103.5, -81.8 / -81.6, -55.9 / -63.9: means -72.8
+//   vs -80.2, few-shot better in 3 of 4 (63 s wall on 2 cores);
+//   Eigen's products (METAPREF_NO_AVX512_KERNELS=1): -65.7 / -68.6, -76.8 / -95.9,
+//   -86.0 / -113.5, -46.8 / -65.5: means -68.8 vs -85.9, better in 4 of 4 (about 4 min).
+// SAC on the true reward with the same agent ends at -53.0, -81.5, -79.9 and -42.6 (mean -64.3).
 #include <catch2/catch.hpp>
 
 #include <chrono>
@@ -57,19 +67,19 @@ TaskSet taskSet(const AnyEnvironment& env, const std::vector<Task>& tasks, std::
   return set;
 }
 
-PreferenceRLOptions runOptions() {
+PreferenceRLOptions runOptions(std::uint64_t seed) {
   PreferenceRLOptions o;
-  o.totalSteps = 12000;
+  o.totalSteps = 30000;
   o.warmupSteps = 1000;
   o.sessionEvery = 1000;  // sessions at 1000, 2000, ..., 6000
   o.perSession = 6;
   o.budget = 36;
   o.segmentLength = 10;
-  o.evalEvery = 4000;
+  o.evalEvery = 10000;
   o.evalEpisodes = 5;
   o.checkpointEvery = 0;
   o.bufferCapacity = 12000;
-  o.seed = 7;
+  o.seed = seed;
   return o;
 }
 
@@ -81,12 +91,12 @@ rl::Sac<float>::Options sacOptions() {
 }
 
 template <class Updater>
-RunSummary runWith(Updater updater) {
+RunSummary runWith(Updater updater, std::uint64_t seed) {
   AnyEnvironment env = pointMass();
   env.setTask(makeTaskFamily("point_mass").evaluation);
   PreferenceRL<AnyEnvironment, Updater, Sampler, ScriptedTeacher> trainer(
       env, sacOptions(), std::move(updater), query::QuerySchedule<Sampler>(Sampler(query::PoolOptions{})),
-      ScriptedTeacher{}, runOptions());
+      ScriptedTeacher{}, runOptions(seed));
   return trainer.run();
 }
 
@@ -98,13 +108,13 @@ TEST_CASE("Few-shot PbRL beats PEBBLE on the point mass's held-out goal with the
   const TaskFamily family = makeTaskFamily("point_mass");
   const AnyEnvironment env = pointMass();
   Rng rng(2022);
-  const TaskSet train = taskSet(env, family.train, 4000, 300, rng);
+  const TaskSet train = taskSet(env, family.train, 10000, 1000, rng);
   const TaskSet valid = taskSet(env, family.validation, 4000, 200, rng);
 
   const Model model(Net({env.observationDim() + env.actionDim(), 64, 64, 1}), 3);
   MetaTrainer<Model> meta(model, Maml<SecondOrder, PerTensorLr>({.innerSteps = 2}, PerTensorLr({.initial = 1e-3})),
-                          {.outerSteps = 300,
-                           .evalEvery = 100,
+                          {.outerSteps = 1500,
+                           .evalEvery = 500,
                            .validationBatches = 4,
                            .batches = {.tasksPerBatch = 4, .support = 24, .query = 24},
                            .outer = {.learningRate = 1e-3},
@@ -118,19 +128,29 @@ TEST_CASE("Few-shot PbRL beats PEBBLE on the point mass's held-out goal with the
                                          << report.best.postAdaptQueryAccuracy << " (" << metaSeconds << " s)");
   CHECK(report.best.postAdaptQueryAccuracy > 0.8);
 
-  const RunSummary fewshot = runWith(FewShotAdapter<Model>::fromTrainer(meta));
-  Rng init(99);
-  const RunSummary pebble =
-      runWith(ContinualAdam<Model>::fromRandom(model, init, {.maxEpochs = 5000}));
+  // One RL run is mostly noise at this size (SAC on the true reward itself ends between -43 and
+  // -82 over these seeds), so the claim is checked on the mean over four seeds, each seed giving
+  // both methods the same agent, environment and query noise.
+  double fewshotSum = 0.0, pebbleSum = 0.0;
+  int fewshotWins = 0;
+  const std::uint64_t seeds[] = {7, 8, 9, 10};
+  for (const std::uint64_t seed : seeds) {
+    const RunSummary fewshot = runWith(FewShotAdapter<Model>::fromTrainer(meta), seed);
+    Rng init(99 + seed);
+    const RunSummary pebble = runWith(ContinualAdam<Model>::fromRandom(model, init, {.maxEpochs = 5000}), seed);
+    CHECK(fewshot.queriesAsked == 36);
+    CHECK(pebble.queriesAsked == 36);
+    WARN("few-shot smoke, seed " << seed << ": few-shot return " << fewshot.finalEval.meanReturn << " (distance "
+                                 << fewshot.finalEval.finalGoalDistance << ") vs PEBBLE " << pebble.finalEval.meanReturn
+                                 << " (distance " << pebble.finalEval.finalGoalDistance << ")");
+    fewshotSum += fewshot.finalEval.meanReturn;
+    pebbleSum += pebble.finalEval.meanReturn;
+    fewshotWins += fewshot.finalEval.meanReturn > pebble.finalEval.meanReturn ? 1 : 0;
+  }
+  const double n = static_cast<double>(std::size(seeds));
   const double seconds = secondsSince(start);
-  INFO("few-shot: return " << fewshot.finalEval.meanReturn << ", success " << fewshot.finalEval.successRate
-                           << ", distance " << fewshot.finalEval.finalGoalDistance);
-  INFO("PEBBLE:   return " << pebble.finalEval.meanReturn << ", success " << pebble.finalEval.successRate
-                           << ", distance " << pebble.finalEval.finalGoalDistance);
-  INFO("total " << seconds << " s");
-  WARN("few-shot smoke: few-shot return " << fewshot.finalEval.meanReturn << " vs PEBBLE "
-                                          << pebble.finalEval.meanReturn << " (" << seconds << " s)");
-  CHECK(fewshot.queriesAsked == 36);
-  CHECK(pebble.queriesAsked == 36);
-  CHECK(fewshot.finalEval.meanReturn > pebble.finalEval.meanReturn);
+  WARN("few-shot smoke: mean return few-shot " << fewshotSum / n << " vs PEBBLE " << pebbleSum / n << ", few-shot better in "
+                                               << fewshotWins << " of " << n << " seeds (" << seconds << " s)");
+  CHECK(fewshotSum / n > pebbleSum / n);
+  CHECK(fewshotWins >= 2);
 }
