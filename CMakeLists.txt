@@ -12,6 +12,7 @@ option(METAPREF_INSTALL          "Generate install/export rules"    ${PROJECT_IS
 option(METAPREF_WERROR           "Developer builds: treat warnings as errors"                 OFF)
 option(METAPREF_SANITIZE         "Developer builds: AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(METAPREF_NATIVE_PROGRAMS  "Example programs: compile for this CPU (-march=native, -O3); the binaries then need a CPU like it" ON)
+option(METAPREF_HEADER_CHECK     "Tests: compile every public header on its own (self-containment check)" ON)
 option(METAPREF_USE_BLAS         "Benchmarks/examples: route Eigen's products to an external BLAS (EIGEN_USE_BLAS)" OFF)
 
 find_package(Eigen3 REQUIRED NO_MODULE)   # version checked in code (metapref/metapref.hpp)

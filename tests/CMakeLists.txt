@@ -112,9 +112,11 @@ foreach(src IN LISTS _test_sources)
   metapref_add_test(${name} "${src}")
 endforeach()
 
-# Header self-containment: one generated translation unit per public header (compile-only, so
-# the sanitizer build of ./scripts/test skips it).
-if(NOT METAPREF_SANITIZE)
+# Header self-containment: one generated translation unit per public header, compile-only
+# (METAPREF_HEADER_CHECK).  ./scripts/test runs it in its clang build, uninstrumented and at -O0
+# like the compile checks above: clang parses the umbrella header in 9 s where g++ 12 takes 25 s,
+# which took the check from 300 s to about 170 s of CPU.  The AVX-512 kernels stay in.
+if(METAPREF_HEADER_CHECK)
 file(GLOB_RECURSE _public CONFIGURE_DEPENDS "${PROJECT_SOURCE_DIR}/include/metapref/*.hpp")
 list(FILTER _public EXCLUDE REGEX "/detail/")
 set(_tus "")
@@ -126,7 +128,8 @@ foreach(h IN LISTS _public)
   list(APPEND _tus "${_tu}")
 endforeach()
 add_library(metapref_header_check OBJECT ${_tus})
-target_link_libraries(metapref_header_check PRIVATE metapref::metapref metapref_dev)
+target_link_libraries(metapref_header_check PRIVATE metapref::metapref metapref_dev metapref_test_compile_check)
+set_target_properties(metapref_header_check PROPERTIES METAPREF_KEEP_AVX512_KERNELS ON)
 # Optional headers with their own dependencies are checked only when those are present.
 if(TARGET metapref_human)
   target_link_libraries(metapref_header_check PRIVATE metapref_human)
