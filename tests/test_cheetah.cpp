@@ -292,6 +292,18 @@ TEST_CASE("Cheetah: same seed gives bit-identical rollouts and setState replays 
   bad(3) = 2.0;  // back thigh beyond its range
   CHECK_THROWS_AS(other.setState(bad), InvalidArgument);
   CHECK_THROWS_AS(other.setState(Eigen::VectorXd::Zero(5)), DimensionError);
+  // A base under the ground (one step used to launch it from z = -5 to 8.8 m) is refused and
+  // changes nothing; every state of a random-action run is accepted again.
+  bad = saved;
+  bad(1) = -5.0;
+  const Eigen::VectorXd before = other.state();
+  CHECK_THROWS_WITH(other.setState(bad), Catch::Matchers::Contains("under the ground"));
+  CHECK(other.state() == before);
+  for (const auto& s : states) REQUIRE_NOTHROW(other.setState(s));
+  CheetahOptions noContact;
+  noContact.contact = false;  // falling through the ground is then a valid state
+  Cheetah ghost(noContact);
+  REQUIRE_NOTHROW(ghost.setState(bad));
 }
 
 TEST_CASE("Cheetah: task family 0.25..2.75 with 1.5 held out, bounds, scene, options", "[envs][cheetah]") {

@@ -82,10 +82,8 @@ TEST_CASE("PointMass: without damping and actuation kinetic energy is conserved 
 
 TEST_CASE("PointMass: with damping and no actuation energy never increases, limits hold",
           "[envs][point_mass]") {
-  PointMassOptions o;
-  o.gear = 0.0;
-  PointMass env(o);
-  env.setState(vec({0.2, -0.25, 0.5, -0.4, 0}));  // fast enough to hit both limits
+  PointMass env;  // u = 0: no actuation; speeds at the bound g / d = 0.1 m/s
+  env.setState(vec({0.2, -0.25, 0.1, -0.1, 0}));  // travels v / d = 0.1 m: hits both limits
   double e = env.kineticEnergy();
   for (int t = 0; t < 1000; ++t) {
     env.step(vec({0, 0}));
@@ -532,6 +530,38 @@ TEST_CASE("Environments: setState replays a trajectory exactly", "[envs]") {
     Eigen::VectorXd bad = saved;
     bad(4) = 0.5;  // fractional step counter
     CHECK_THROWS_AS(other.setState(bad), InvalidArgument);
+  }
+}
+
+TEST_CASE("Environments: setState refuses states outside the declared bounds", "[envs]") {
+  // The point mass's speed bound is g / d = 0.1 m/s (the implicit damping keeps it).
+  PointMass pm;
+  CHECK_THROWS_WITH(pm.setState(vec({0.0, 0.0, 5.0, 0.0, 0})), Contains("vx") && Contains("got 5"));
+  CHECK_THROWS_WITH(pm.setState(vec({0.0, 0.0, 0.0, -0.2, 0})), Contains("vy"));
+  pm.setState(vec({0.0, 0.0, 0.1, -0.1, 0}));  // at the bound
+  CHECK(pm.state()(2) == 0.1);
+  PointMassBarrier barrier;
+  CHECK_THROWS_WITH(barrier.setState(vec({0.0, -0.3, 0.0, 5.0, 0})), Contains("vy"));
+  // The reacher's shoulder angle is wrapped into [-pi, pi).
+  Reacher reacher;
+  CHECK_THROWS_WITH(reacher.setState(vec({100.0, 0.0, 0.0, 0.0, 0})), Contains("shoulder angle"));
+  CHECK_THROWS_AS(reacher.setState(vec({-3.2, 0.0, 0.0, 0.0, 0})), InvalidArgument);
+  reacher.setState(vec({3.1, 0.0, 0.0, 0.0, 0}));
+  // A refused state leaves the environment unchanged; every reached state is accepted again.
+  for (const std::string& name : planarTaskNames()) {
+    INFO(name);
+    AnyEnvironment env = makeEnvironment(name);
+    Rng rng(11);
+    env.reset(rng);
+    const Eigen::VectorXd before = env.state();
+    Eigen::VectorXd bad = before;
+    bad(0) = 100.0;
+    CHECK_THROWS_AS(env.setState(bad), InvalidArgument);
+    CHECK(env.state() == before);
+    for (int t = 0; t < 200; ++t) {
+      if (env.step(randomAction(rng)).done()) env.reset(rng);
+      REQUIRE_NOTHROW(env.setState(env.state()));
+    }
   }
 }
 

@@ -4,6 +4,8 @@
 // meta-batch sampling; the training loop; checkpoints and every corruption case.
 #include <catch2/catch.hpp>
 
+#include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -316,6 +318,58 @@ TEST_CASE("Reptile: the outer direction is theta minus the adapted parameters", 
   }
   CHECK(test::relativeError(g, expected) < 1e-12);
   CHECK(gr(0) == 0.0);
+}
+
+TEST_CASE("MetaWorkspace: a reused workspace computes with the model passed, not the first one", "[meta]") {
+  // Pairs of models of equal size (numParams and inputDim) that compute different losses:
+  // other layers ({4,3,1} and {4,2,2,1} both have 19 parameters), other label smoothing.
+  const TanhModel deep(TanhNet({4, 2, 2, 1}), 2), shallow(TanhNet({4, 3, 1}), 2);
+  const TanhModel smoothed(TanhNet({4, 3, 1}), 2, BradleyTerry({.labelSmoothing = 0.2}));
+  REQUIRE(deep.numParams() == shallow.numParams());
+  Rng rng(Catch::rngSeed() + 9);
+  const auto tasks = randomTasks<double>(2, 5, 4, 3, 3, 1, rng);
+  const std::span<const TaskBatch<double>> span(tasks);
+  const Eigen::VectorXd theta = shallow.initialParameters(rng);
+  auto check = [&](const auto& learner, const TanhModel& first, const TanhModel& second) {
+    // The rate count may differ (per-tensor rates of 4 or 6 tensors).
+    const Eigen::Index R0 = learner.innerLr().numRates(learner.layout(first));
+    const Eigen::Index R = learner.innerLr().numRates(learner.layout(second));
+    const Eigen::VectorXd rho0 = Eigen::VectorXd::Constant(R0, 0.3), rho = Eigen::VectorXd::Constant(R, 0.3);
+    Eigen::VectorXd g(theta.size()), gr0(R0), gr(R), gFresh(theta.size()), grFresh(R);
+    MetaWorkspace<TanhModel> reused, fresh;
+    learner.metaGradient(first, theta, rho0, span, g, gr0, reused);
+    const double loss = learner.metaGradient(second, theta, rho, span, g, gr, reused);
+    const double lossFresh = learner.metaGradient(second, theta, rho, span, gFresh, grFresh, fresh);
+    CHECK(loss == lossFresh);
+    CHECK(g.cwiseEqual(gFresh).all());
+    CHECK(gr.cwiseEqual(grFresh).all());
+    // Validation (the trainer's evaluation pass) shares the workspace too.
+    ValidationReport a, b;
+    detail::evaluateMetaBatch(first, learner.innerLr(), learner.layout(first), theta, rho0, span, reused, 1, a);
+    a = {};
+    detail::evaluateMetaBatch(second, learner.innerLr(), learner.layout(second), theta, rho, span, reused, 1, a);
+    MetaWorkspace<TanhModel> freshEval;
+    detail::evaluateMetaBatch(second, learner.innerLr(), learner.layout(second), theta, rho, span, freshEval, 1, b);
+    CHECK(a.outerLoss == b.outerLoss);
+    CHECK(a.postAdaptQueryAccuracy == b.postAdaptQueryAccuracy);
+    return lossFresh;
+  };
+  for (const auto& pair : {std::array{&deep, &shallow}, std::array{&shallow, &deep}, std::array{&smoothed, &shallow},
+                           std::array{&shallow, &smoothed}}) {
+    const TanhModel& first = *pair[0];
+    const TanhModel& second = *pair[1];
+    const double so = check(Maml<SecondOrder, PerTensorLr>({.innerSteps = 2}), first, second);
+    const double fo = check(Maml<FirstOrder, FixedLr>({.innerSteps = 1}), first, second);
+    const double rep = check(Reptile<>({.innerSteps = 2}, FixedLr({.learningRate = 0.1})), first, second);
+    // The two models really differ: the first model's loss is not the second's.
+    MetaWorkspace<TanhModel> ws;
+    Eigen::VectorXd g(theta.size()), gr(1);
+    const Eigen::VectorXd rho = Eigen::VectorXd::Constant(1, 0.3);
+    const double other = Maml<FirstOrder, FixedLr>({.innerSteps = 1}).metaGradient(first, theta, rho, span, g, gr, ws);
+    CHECK(other != fo);
+    CHECK(std::isfinite(so));
+    CHECK(std::isfinite(rep));
+  }
 }
 
 TEST_CASE("Maml: bad calls throw with the argument named", "[meta][errors]") {

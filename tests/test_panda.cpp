@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <vector>
 
@@ -153,6 +154,30 @@ TEST_CASE("Panda IK: reaches reachable poses within 1 mm and respects the limits
     CHECK(cost(r) <= cost(start));
     CHECK_FALSE(r.converged);
   }
+}
+
+TEST_CASE("Panda IK and setState: a non-finite target or a flange outside the box is refused", "[envs][panda]") {
+  const Eigen::Matrix3d down = PandaKinematics::flangePose(PandaKinematics::home()).block<3, 3>(0, 0);
+  Joints q = PandaKinematics::home();
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  CHECK_THROWS_WITH(PandaKinematics::solveIk(q, Eigen::Vector3d(0.4, nan, 0.3), down),
+                    Catch::Matchers::Contains("target"));
+  CHECK_THROWS_AS(PandaKinematics::solveIk(q, Eigen::Vector3d(0.4, 0.0, 0.3), down * nan), NonFiniteError);
+  CHECK(q == PandaKinematics::home());
+  // Joints within their limits whose flange lies outside the workspace box (below the table):
+  // q2 = 1.7 tips the arm forward and down.
+  Joints low = PandaKinematics::home();
+  low(1) = 1.7;
+  REQUIRE(PandaKinematics::withinLimits(low));
+  REQUIRE(PandaKinematics::endEffector(low).z() < PandaArmOptions{}.workspaceLow.z() - 0.01);
+  PandaReach reach;
+  Eigen::VectorXd s = reach.state();
+  s.head<7>() = low;
+  CHECK_THROWS_WITH(reach.setState(s), Catch::Matchers::Contains("end-effector z"));
+  PandaPush push;
+  Eigen::VectorXd p = push.state();
+  p.head<7>() = low;
+  CHECK_THROWS_WITH(push.setState(p), Catch::Matchers::Contains("end-effector z"));
 }
 
 TEST_CASE("PandaReach: steps move at most 5 cm per axis inside the box, orientation held", "[envs][panda]") {

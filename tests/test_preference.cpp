@@ -282,6 +282,14 @@ TEST_CASE("RewardModel: same seed, bit-identical parameters and outputs; 1 and 2
   CHECK((h1.array() == h2.array()).all());
 }
 
+TEST_CASE("BradleyTerry::target: a label with no target is named by its value", "[preference][errors]") {
+  const BradleyTerry bt;
+  CHECK(bt.target(Label::Equal) == 0.5);
+  CHECK_THROWS_WITH(bt.target(Label::Skipped), Contains("got Skipped"));
+  CHECK_THROWS_WITH(bt.target(static_cast<Label>(7)), Contains("got Label(7)") && !Contains("Skipped"));
+  CHECK_THROWS_WITH(bt.target(static_cast<Label>(-2)), Contains("got Label(-2)"));
+}
+
 TEST_CASE("RewardModel: bad input throws clear errors", "[preference][errors]") {
   using Net = nn::Mlp<double, nn::Tanh, nn::Tanh>;
   RewardModel<Net> model(Net({3, 4, 1}), 2);

@@ -182,42 +182,89 @@ TEST_CASE("NoisyTeacher: skip and equal rates as defined, thresholds from the ma
     // P(max <= 4) = 0.16 for U[0, 10]
     CHECK(std::abs(double(skipped) / n - 0.16) < se3(0.16, n));
     CHECK(std::abs(skipped - expected) <= 2);
-    t.setMargin(-40.0);  // negative margin: B-Pref's skip rule is off
-    CHECK(t.skipThreshold() == Approx(-4.0));
-    CHECK(t.label(evenSeg(-9), evenSeg(-8), rng) == Label::SecondPreferred);
+    NoisyTeacher off;  // eps_skip = 0: nothing is skipped, whatever the margin
+    off.setMargin(-40.0);
+    CHECK(off.label(evenSeg(-1e6), evenSeg(-1e6), rng) != Label::Skipped);
   }
-  SECTION("equal: exactly the pairs with |S1 - S2| < eps_equal * |m|, overriding mistakes") {
-    NoisyTeacherOptions o = NoisyTeacherOptions::preset("equal");
-    o.epsMistake = 0.5;
-    NoisyTeacher t(o);
-    t.setMargin(-20.0);  // our fix: |m|, so tau_e = 2 even for negative returns
-    REQUIRE(t.equalThreshold() == Approx(2.0));
+  SECTION("skip for negative rewards: the pairs whose better segment is (1 - eps) |m| below m") {
+    // B-Pref's eps m (-4 for m = -40) lies above every return near the mean and skipped nothing;
+    // tau_s = m - 0.9 |m| = -76 is the same distance below the mean as 0.1 m is for m = 40.
+    NoisyTeacher t(NoisyTeacherOptions::preset("skip"));
+    t.setMargin(-40.0);
+    REQUIRE(t.skipThreshold() == Approx(-76.0));
     const int n = 20000;
-    int equal = 0;
+    int skipped = 0;
     for (int i = 0; i < n; ++i) {
-      const double r1 = uniform(rng, -10, 0), r2 = uniform(rng, -10, 0);
-      const Label y = t.label(evenSeg(r1), evenSeg(r2), rng);
-      if (std::abs(std::abs(r1 - r2) - 2.0) > 1e-9) REQUIRE((y == Label::Equal) == (std::abs(r1 - r2) < 2.0));
-      equal += y == Label::Equal;
+      const double r1 = uniform(rng, -100, 0), r2 = uniform(rng, -100, 0);
+      const bool s = t.label(evenSeg(r1), evenSeg(r2), rng) == Label::Skipped;
+      if (std::abs(std::max(r1, r2) + 76.0) > 1e-9) REQUIRE(s == (std::max(r1, r2) <= -76.0));
+      skipped += s;
     }
-    // P(|U1 - U2| < 2) for U[0, 10]: 1 - (1 - 0.2)^2 = 0.36
-    CHECK(std::abs(double(equal) / n - 0.36) < se3(0.36, n));
-    NoisyTeacherOptions literal = NoisyTeacherOptions::preset("equal");
-    literal.equalUsesAbsoluteMargin = false;
-    NoisyTeacher bp(literal);
-    bp.setMargin(-20.0);
-    CHECK(bp.equalThreshold() == Approx(-2.0));
-    CHECK(bp.label(evenSeg(-5), evenSeg(-5), rng) == Label::FirstPreferred);
+    // P(max <= -76) = 0.24^2 = 0.0576 for U[-100, 0]
+    CHECK(std::abs(double(skipped) / n - 0.0576) < se3(0.0576, n));
   }
-  SECTION("skip comes before equal") {
-    NoisyTeacherOptions o;
-    o.epsSkip = 0.1;
-    o.epsEqual = 0.1;
-    NoisyTeacher t(o);
-    t.setMargin(50.0);  // tau_s = tau_e = 5
-    CHECK(t.label(evenSeg(3), evenSeg(4), rng) == Label::Skipped);
-    CHECK(t.label(evenSeg(6), evenSeg(7), rng) == Label::Equal);
-    CHECK(t.label(evenSeg(6), evenSeg(12), rng) == Label::SecondPreferred);
+  SECTION("skip on the point mass (negative rewards): a better agent's margin skips more") {
+    // B-Pref's tau_s = eps m is negative here, which turned its rule off: 0 of 40 pairs were
+    // skipped.  Pairs of 50-step random-action segments (the replay buffer of an agent still
+    // learning), margins from random-action episodes and from the scripted controller's (an agent
+    // that reaches the goal): each pair is skipped exactly when its better segment is
+    // <= m - 0.9 |m|, and the better agent's margin skips the far-off pairs.
+    PointMass env;
+    env.setTask(PointMass::taskFamily().evaluation);
+    Rng envRng(Catch::rngSeed() + 3);
+    const int H = 50, episodes = 3;
+    auto margin = [&](bool expert) {
+      double total = 0.0;
+      for (int e = 0; e < episodes; ++e) {
+        env.reset(envRng);
+        for (bool done = false; !done;) {
+          const Eigen::VectorXd a = expert ? env.scriptedAction(env.task())
+                                           : Eigen::VectorXd(Eigen::Vector2d(uniform(envRng, -1, 1), uniform(envRng, -1, 1)));
+          const StepResult r = env.step(a);
+          total += r.reward;
+          done = r.done();
+        }
+      }
+      return adaptiveMargin(total / episodes, H, env.maxEpisodeSteps());
+    };
+    const double mRandom = margin(false), mExpert = margin(true);
+    REQUIRE(mRandom < mExpert);
+    REQUIRE(mExpert < 0);
+    auto randomSegment = [&]() {
+      env.reset(envRng);
+      Segment s;
+      s.observations.resize(H, 4);
+      s.actions.resize(H, 2);
+      s.rewards.resize(H);
+      for (int k = 0; k < H; ++k) {
+        const Eigen::Vector2d a(uniform(envRng, -1, 1), uniform(envRng, -1, 1));
+        const StepResult r = env.step(a);
+        s.observations.row(k) = r.observation.transpose();
+        s.actions.row(k) = a.transpose();
+        s.rewards(k) = r.reward;
+      }
+      return s;
+    };
+    const int pairs = 40;
+    std::vector<std::pair<Segment, Segment>> qs;
+    for (int i = 0; i < pairs; ++i) qs.emplace_back(randomSegment(), randomSegment());
+    auto skips = [&](double m) {
+      NoisyTeacher t(NoisyTeacherOptions::preset("skip"));
+      t.setMargin(m);
+      int n = 0;
+      for (const auto& [a, b] : qs) {
+        const bool s = t.label(a, b, rng) == Label::Skipped;
+        REQUIRE(s == (std::max(a.rewards.sum(), b.rewards.sum()) <= m - 0.9 * std::abs(m)));
+        n += s;
+      }
+      return n;
+    };
+    const int fromRandom = skips(mRandom), fromExpert = skips(mExpert);
+    INFO("margins " << mRandom << " (random) and " << mExpert << " (scripted): skipped " << fromRandom << " and "
+                    << fromExpert << " of " << pairs);
+    CHECK(fromExpert > 0);
+    CHECK(fromRandom < pairs);
+    CHECK(fromExpert >= fromRandom);
   }
 }
 

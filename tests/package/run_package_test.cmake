@@ -121,6 +121,32 @@ if(MODE STREQUAL "find_package")
     message(FATAL_ERROR "package test: the version-99 configure failed, but not for the version:\n${out}")
   endif()
   message(STATUS "package test: find_package(metapref 99) rejected: ok")
+  # 7. Components: `human` is found when metapref::human was built (and sets metapref_human_FOUND),
+  #    an unknown one never is.  Configuring is enough.
+  file(WRITE "${WORK}/components/CMakeLists.txt" [=[
+cmake_minimum_required(VERSION 3.25)
+project(metapref_components LANGUAGES CXX)
+find_package(metapref CONFIG REQUIRED COMPONENTS ${METAPREF_COMPONENTS})
+if("human" IN_LIST METAPREF_COMPONENTS AND (NOT metapref_human_FOUND OR NOT TARGET metapref::human))
+  message(FATAL_ERROR "COMPONENTS human: metapref_human_FOUND = ${metapref_human_FOUND}")
+endif()
+]=])
+  foreach(component human no_such_component)
+    execute_process(
+      COMMAND "${CMAKE_COMMAND}" -S "${WORK}/components" -B "${WORK}/components-${component}" ${consumer_args}
+              "-DMETAPREF_COMPONENTS=${component}"
+      RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
+    if(component STREQUAL "human" AND HUMAN)
+      if(NOT rc EQUAL 0)
+        message(FATAL_ERROR "package test: find_package(metapref COMPONENTS human) failed although metapref::human was built:\n${out}")
+      endif()
+    elseif(rc EQUAL 0)
+      message(FATAL_ERROR "package test: find_package(metapref COMPONENTS ${component}) was accepted:\n${out}")
+    elseif(NOT out MATCHES "metapref")
+      message(FATAL_ERROR "package test: COMPONENTS ${component} failed, but not in find_package(metapref):\n${out}")
+    endif()
+    message(STATUS "package test: find_package(metapref COMPONENTS ${component}): ok (exit ${rc})")
+  endforeach()
 elseif(MODE STREQUAL "add_subdirectory")
   run_step("configure the add_subdirectory consumer"
     "${CMAKE_COMMAND}" -S "${CONSUMER}" -B "${WORK}/consumer" ${common_args}

@@ -3,7 +3,9 @@
 #   package.find_package     installs this build tree into a fresh prefix and configures, builds
 #                            and runs tests/package/consumer against it with find_package()
 #                            (registries off; the consumer asserts where the package came from),
-#                            then checks that an impossible version request is rejected.
+#                            then checks that an impossible version request is rejected and that
+#                            COMPONENTS human is found exactly when metapref::human was built
+#                            (an unknown component never is).
 #   package.readme_example   checks that README.md's code example is consumer/main.cpp verbatim.
 #   package.add_subdirectory configures, builds and runs tests/package/subdir_consumer, which adds
 #                            the metapref source tree with add_subdirectory() and checks that
@@ -21,7 +23,8 @@ if(METAPREF_INSTALL)
     "-DMAKE_PROGRAM=${CMAKE_MAKE_PROGRAM}"
     "-DCXX=${CMAKE_CXX_COMPILER}"
     "-DEXPECTED_VERSION=${PROJECT_VERSION}"
-    "-DVERSION_SPEC=${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR}")
+    "-DVERSION_SPEC=${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR}"
+    "-DHUMAN=$<TARGET_EXISTS:metapref_human>")
   add_test(NAME package.find_package
     COMMAND ${CMAKE_COMMAND} ${_metapref_pkg_common} -DMODE=find_package
       -DCONSUMER=${CMAKE_CURRENT_LIST_DIR}/consumer

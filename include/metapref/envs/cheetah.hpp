@@ -257,6 +257,12 @@ class Cheetah {
     s << q_, qd_, static_cast<double>(steps_);
     return s;
   }
+  /**
+   * Restores a state from state(): hinge angles within their ranges and, with contact on, no
+   * contact sphere wholly under the ground (z_c >= -contactRadius; a penetration of 2 r = 9.2 cm
+   * would take a spring force of 2300 N), so that a base placed under the ground is refused
+   * rather than launched by the contact springs.
+   */
   void setState(const Eigen::VectorXd& s) {
     constexpr std::string_view w = "metapref::Cheetah::setState()";
     const int steps = detail::checkState(w, s, 19, options_.maxEpisodeSteps);
@@ -264,6 +270,13 @@ class Cheetah {
       for (int j = 0; j < kHinges; ++j)
         detail::checkRange(w, "hinge angle", s(3 + j), kLower[static_cast<std::size_t>(j)] - 1e-12,
                            kUpper[static_cast<std::size_t>(j)] + 1e-12);
+    if (options_.contact) {
+      const std::array<Eigen::Vector2d, kContacts> pts = contactPoints(s.head<9>());
+      for (std::size_t c = 0; c < pts.size(); ++c)
+        if (pts[c].y() < -options_.contactRadius)
+          detail::fail(w, "height of contact point " + std::to_string(c) + " (the body under the ground)",
+                       ">= -contactRadius = " + detail::str(-options_.contactRadius), pts[c].y());
+    }
     q_ = s.head<9>();
     qd_ = s.segment<9>(9);
     steps_ = steps;

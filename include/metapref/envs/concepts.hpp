@@ -274,6 +274,22 @@ inline int checkState(std::string_view where, const Eigen::VectorXd& s, Eigen::I
   return static_cast<int>(steps);
 }
 
+/**
+ * setState's check that a state lies within the environment's declared bounds: each component of
+ * the observation the state implies within [observationLow, observationHigh] (with a relative
+ * slack of 1e-9 for rounding), named by `names` (else "observation component i").
+ */
+inline void checkObservationBounds(std::string_view where, const Eigen::VectorXd& o, const Eigen::VectorXd& lo,
+                                   const Eigen::VectorXd& hi, std::initializer_list<std::string_view> names = {}) {
+  for (Eigen::Index i = 0; i < o.size(); ++i) {
+    const double slackLo = 1e-9 * std::max(1.0, std::abs(lo(i))), slackHi = 1e-9 * std::max(1.0, std::abs(hi(i)));
+    if (o(i) >= lo(i) - slackLo && o(i) <= hi(i) + slackHi) continue;
+    const auto k = static_cast<std::size_t>(i);
+    const std::string what = k < names.size() ? std::string(names.begin()[k]) : "observation component " + str(i);
+    fail(where, what, "a value in [" + str(lo(i)) + ", " + str(hi(i)) + "] (the declared bounds)", o(i));
+  }
+}
+
 //! Checks a task's parameter count and finiteness.
 inline void checkTaskSize(std::string_view where, const Task& t, std::size_t n) {
   if (t.size() != n) fail<DimensionError>(where, "task parameter count", n, t.size());

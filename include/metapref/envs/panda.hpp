@@ -184,6 +184,9 @@ class PandaKinematics {
   static PandaIkResult solveIk(Joints& q, const Eigen::Vector3d& target, const Eigen::Matrix3d& rotation,
                                const PandaIkOptions& options = {}) {
     options.validate();
+    detail::checkFinite("metapref::PandaKinematics::solveIk()", "target", target);
+    detail::checkFinite("metapref::PandaKinematics::solveIk()", "rotation", rotation);
+    detail::checkFinite("metapref::PandaKinematics::solveIk()", "start joints `q`", q);
     PandaIkResult res, best;
     q = clampToLimits(q);
     Joints bestQ = q;

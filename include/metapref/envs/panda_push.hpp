@@ -206,6 +206,9 @@ class PandaPush {
     const int steps = detail::checkState(w, s, 10, options_.maxEpisodeSteps);
     const PandaArm::Joints q = s.head<7>();
     PandaArm::checkJoints(w, q);
+    const Eigen::Vector3d e = PandaKinematics::endEffector(q);
+    detail::checkObservationBounds(w, e, observationLow().head<3>(), observationHigh().head<3>(),
+                                   {"end-effector x", "end-effector y", "end-effector z"});
     arm_.setJoints(q);
     block_ = s.segment<2>(7);
     steps_ = steps;

@@ -134,6 +134,9 @@ class PandaReach {
     const int steps = detail::checkState(w, s, 8, options_.maxEpisodeSteps);
     const PandaArm::Joints q = s.head<7>();
     PandaArm::checkJoints(w, q);
+    const Eigen::Vector3d e = PandaKinematics::endEffector(q);
+    detail::checkObservationBounds(w, e, observationLow().head<3>(), observationHigh().head<3>(),
+                                   {"end-effector x", "end-effector y", "end-effector z"});
     arm_.setJoints(q);
     steps_ = steps;
   }

@@ -206,12 +206,13 @@ class PointMass {
     s << p_, v_, static_cast<double>(steps_);
     return s;
   }
-  //! Restores a state from state(); positions must lie within the limits.
+  //! Restores a state from state(); positions within the limits, speeds within g/d.
   void setState(const Eigen::VectorXd& s) {
     constexpr std::string_view w = "metapref::PointMass::setState()";
     const int steps = detail::checkState(w, s, 5, options_.maxEpisodeSteps);
     detail::checkRange(w, "x", s(0), -options_.limit, options_.limit);
     detail::checkRange(w, "y", s(1), -options_.limit, options_.limit);
+    detail::checkObservationBounds(w, s.head<4>(), observationLow(), observationHigh(), {"x", "y", "vx", "vy"});
     p_ = s.head<2>();
     v_ = s.segment<2>(2);
     steps_ = steps;

@@ -186,6 +186,7 @@ class PointMassBarrier {
     const int steps = detail::checkState(w, s, 5, options_.maxEpisodeSteps);
     detail::checkRange(w, "x", s(0), -options_.limit, options_.limit);
     detail::checkRange(w, "y", s(1), -options_.limit, options_.limit);
+    detail::checkObservationBounds(w, s.head<4>(), observationLow(), observationHigh(), {"x", "y", "vx", "vy"});
     if (std::abs(s(1)) < options_.wallHalfThickness && !inOpening(s(0)))
       detail::fail(w, "position", "outside the wall", detail::str(s(0)) + ", " + detail::str(s(1)));
     p_ = s.head<2>();

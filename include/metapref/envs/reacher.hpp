@@ -196,6 +196,8 @@ class Reacher {
     constexpr std::string_view w = "metapref::Reacher::setState()";
     const int steps = detail::checkState(w, s, 5, options_.maxEpisodeSteps);
     detail::checkRange(w, "wrist angle", s(1), -options_.wristLimit, options_.wristLimit);
+    detail::checkObservationBounds(w, s.head<4>(), observationLow(), observationHigh(),
+                                   {"shoulder angle", "wrist angle", "shoulder velocity", "wrist velocity"});
     q_ = s.head<2>();
     qd_ = s.segment<2>(2);
     steps_ = steps;

@@ -6,6 +6,7 @@
 #define METAPREF_PREFERENCE_COMPARISON_HPP
 
 #include <cstdint>
+#include <string>
 #include <string_view>
 
 #include "metapref/core/check.hpp"
@@ -35,7 +36,8 @@ inline double secondPreferredTarget(Label y) {
     case Label::Skipped: break;
   }
   detail::fail("metapref::secondPreferredTarget()", "label", "FirstPreferred, SecondPreferred or Equal",
-               "Skipped");
+               y == Label::Skipped ? std::string("Skipped")
+                                   : "Label(" + std::to_string(static_cast<int>(y)) + ")");
 }
 
 //! Whether the label is one of the four defined values.

@@ -5,9 +5,8 @@
  *
  * For a pair of segments of length H with true rewards r^1, r^2 and undiscounted returns
  * S_i = sum_t r^i_t:
- *  1. Skip:   if the skip threshold tau_s > 0 and max(S_1, S_2) <= tau_s, the pair is skipped
- *             (Label::Skipped; B-Pref keeps only pairs with max > tau_s).  The rule assumes
- *             positive rewards; with tau_s <= 0 (e.g. a negative margin) nothing is skipped.
+ *  1. Skip:   if max(S_1, S_2) <= tau_s, the pair is skipped (Label::Skipped; B-Pref keeps
+ *             only pairs with max > tau_s): neither segment shows enough of the task.
  *  2. Equal mask: |S_1 - S_2| < tau_e, on the undiscounted returns.
  *  3. Myopia: S_i' = sum_t gamma^(H-1-t) r^i_t (the latest step has weight 1).
  *  4. Rational label y = 1[S_1' < S_2'] (1 = second preferred; ties -> 0).
@@ -16,14 +15,21 @@
  *  7. Equal: pairs in the mask of step 2 get Label::Equal (overriding 4-6).
  *
  * Thresholds follow the adaptive margin m (teacher/concepts.hpp: adaptiveMargin), set by the
- * caller before each session with setMargin(m):  tau_s = eps_skip m and tau_e = eps_equal |m|.
+ * caller before each session with setMargin(m):
+ * \f[ \tau_s = m - (1 - \epsilon_{skip}) |m|, \qquad \tau_e = \epsilon_{equal} |m|. \f]
+ *  - tau_s skips a pair whose better segment falls short of the mean segment return m by
+ *    (1 - eps_skip)|m| or more.  For m >= 0 that is B-Pref's tau_s = eps_skip m exactly; for
+ *    negative-reward tasks (the point mass, the reacher) it is (2 - eps_skip) m, where B-Pref's
+ *    eps_skip m lies above the mean and its rule never skipped (our fix: B-Pref's intent for
+ *    any reward sign).  eps_skip = 0 turns skipping off (tau_s = -infinity).
  *  - The absolute value for tau_e is our fix for negative-reward tasks (a difference threshold
  *    must be positive); for B-Pref's positive rewards it changes nothing.  Turn it off with
  *    `equalUsesAbsoluteMargin = false`.
  *  - B-Pref's scripts pass eps m to a setter that multiplies by eps again, so from the second
  *    session on its thresholds are eps^2 m.  That defect is fixed by default and reproduced with
  *    `squaredEpsilonDefect = true` (the first setMargin() call uses eps, later ones eps^2).
- * setThresholds() sets tau_s and tau_e directly.  Before any call both are 0 (no skip, no equal).
+ * setThresholds() sets tau_s and tau_e directly.  Before any call tau_s = -infinity (no skip) and
+ * tau_e = 0 (no equal).
  *
  * Random numbers: per pair that is not skipped, one uniform draw if beta > 0, then one if
  * epsilon > 0, so a seed reproduces the labels.
@@ -59,7 +65,7 @@ struct NoisyTeacherOptions {
   double beta = -1.0;                   //!< rationality; <= 0 means deterministic
   double gamma = 1.0;                   //!< myopic discount in (0, 1]
   double epsMistake = 0.0;              //!< probability of flipping the label
-  double epsSkip = 0.0;                 //!< skip threshold / margin
+  double epsSkip = 0.0;                 //!< skip threshold: tau_s = m - (1 - epsSkip) |m|
   double epsEqual = 0.0;                //!< equal threshold / margin
   bool squaredEpsilonDefect = false;    //!< reproduce B-Pref's eps^2 m after the first session
   bool equalUsesAbsoluteMargin = true;  //!< tau_e = eps_equal |m| (false: eps_equal m)
@@ -120,14 +126,16 @@ class NoisyTeacher {
     const bool squared = options_.squaredEpsilonDefect && marginCalls_ > 0;
     const double fs = squared ? options_.epsSkip * options_.epsSkip : options_.epsSkip;
     const double fe = squared ? options_.epsEqual * options_.epsEqual : options_.epsEqual;
-    skipThreshold_ = fs * margin;
+    skipThreshold_ = options_.epsSkip > 0 ? margin - (1.0 - fs) * std::abs(margin)
+                                          : -std::numeric_limits<double>::infinity();
     equalThreshold_ = fe * (options_.equalUsesAbsoluteMargin ? std::abs(margin) : margin);
     ++marginCalls_;
   }
-  //! Sets tau_s and tau_e directly.
+  //! Sets tau_s (-infinity: no skip) and tau_e directly.
   void setThresholds(double skip, double equal) {
     constexpr std::string_view w = "metapref::NoisyTeacher::setThresholds()";
-    if (!std::isfinite(skip)) detail::fail<NonFiniteError>(w, "skip threshold", "finite", skip);
+    if (std::isnan(skip) || skip == std::numeric_limits<double>::infinity())
+      detail::fail<NonFiniteError>(w, "skip threshold", "finite or -infinity", skip);
     if (!std::isfinite(equal)) detail::fail<NonFiniteError>(w, "equal threshold", "finite", equal);
     skipThreshold_ = skip;
     equalThreshold_ = equal;
@@ -142,7 +150,7 @@ class NoisyTeacher {
     detail::checkTeacherInputs("metapref::NoisyTeacher::label()", first, second);
     const double s1 = first.rewards.sum(), s2 = second.rewards.sum();
     // 1. skip
-    if (skipThreshold_ > 0 && std::max(s1, s2) <= skipThreshold_) return Label::Skipped;
+    if (std::max(s1, s2) <= skipThreshold_) return Label::Skipped;
     // 2. equal mask
     const bool equal = std::abs(s1 - s2) < equalThreshold_;
     // 3. myopic returns
@@ -177,7 +185,7 @@ class NoisyTeacher {
 
  private:
   NoisyTeacherOptions options_;
-  double skipThreshold_ = 0.0;
+  double skipThreshold_ = -std::numeric_limits<double>::infinity();
   double equalThreshold_ = 0.0;
   int marginCalls_ = 0;
 };

@@ -40,7 +40,11 @@ void prepareTask(MetaTaskWorkspace<Model>& w, Eigen::Index n, Eigen::Index rates
 template <class Model>
 std::pair<int, int> prepareMeta(MetaWorkspace<Model>& ws, const Model& model, std::size_t tasks, Eigen::Index rates,
                                 int K, int threads) {
-  if (!ws.model || ws.model->numParams() != model.numParams() || ws.model->inputDim() != model.inputDim())
+  // The copy must be the caller's model in every respect (layer sizes, activations, likelihood
+  // options), not only in size: assigning it each call costs no allocation once the sizes match.
+  if (ws.model)
+    *ws.model = model;
+  else
     ws.model.emplace(model);
   const int T = static_cast<int>(tasks);
   const int taskThreads = std::max(1, std::min(threads, T));
