@@ -14,6 +14,7 @@
 #                                     sizes writes a checkpoint that fewshot_pbrl --method fewshot
 #                                     loads and runs to summary.json (fixture of the checks below)
 #   programs.fewshot_pbrl.bad.<env>_* their goal range and arity, a checkpoint of another family
+#   programs.query_efficiency.*       --help, bad arguments, a tiny smoke run (1 vs 2 threads)
 # All are labelled `programs`.
 if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pbrl.cpp"
    AND EXISTS "${PROJECT_SOURCE_DIR}/examples/pretrain.cpp")
@@ -125,6 +126,43 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   _metapref_bad(other_family_same_width "--pretrained: .*other task family, expected point_mass, got panda_reach"
                 --env point_mass --method init --pretrained ${_pw}/family/panda_reach.ckpt ${_small_model})
   set_tests_properties(programs.fewshot_pbrl.bad.other_family_same_width PROPERTIES FIXTURES_REQUIRED metapref_ckpt_panda_reach)
+
+  # query_efficiency: --help, bad arguments (exit 2, one line naming the flag and the value) and a
+  # smoke run of all three methods on the tiny checkpoint (results identical for 1 and 2 threads).
+  if(EXISTS "${PROJECT_SOURCE_DIR}/examples/query_efficiency.cpp")
+    set(_qe "$<TARGET_FILE:query_efficiency>")
+    add_test(NAME programs.query_efficiency.help COMMAND ${_qe} --help)
+    list(APPEND _tests programs.query_efficiency.help)
+    function(_metapref_qe_bad name regex)
+      add_test(NAME programs.query_efficiency.bad.${name}
+        COMMAND ${CMAKE_COMMAND} "-DCMD=${_qe};--out;${_pw}/qe-bad-${name};${ARGN}" -DEXPECT_RC=2
+          "-DEXPECT_REGEX=${regex}" -DONE_LINE=ON "-DCLEAN=${_pw}/qe-bad-${name}" -P ${_expect})
+      set(_tests ${_tests} programs.query_efficiency.bad.${name} PARENT_SCOPE)
+    endfunction()
+    _metapref_qe_bad(unknown_flag "--bogus" --bogus 3)
+    _metapref_qe_bad(unknown_env "--env.*moon_lander" --env moon_lander)
+    _metapref_qe_bad(unknown_method "--methods.*dagger" --methods fewshot,dagger)
+    _metapref_qe_bad(twice_method "--methods.*scratch" --methods scratch,scratch)
+    _metapref_qe_bad(zero_budget "--queries.*[^0-9.]0([^0-9.]|$)" --queries 6,0)
+    _metapref_qe_bad(zero_seeds "--seeds.*[^0-9.]0([^0-9.]|$)" --seeds 0)
+    _metapref_qe_bad(no_checkpoint "--pretrained: required" --methods scratch,init)
+    _metapref_qe_bad(missing_checkpoint "--pretrained: no such file" --pretrained ${_pw}/nowhere.ckpt)
+    _metapref_qe_bad(damaged_checkpoint "--pretrained: .*bad magic" --pretrained ${CMAKE_CURRENT_LIST_DIR}/tests.cmake)
+    _metapref_qe_bad(goal_arity "--goal: expected 2" --methods scratch --goal 0.5,0.5,0.5)
+    _metapref_qe_bad(goal_range "--goal: .*gx.*3" --methods scratch --goal 3,0)
+    _metapref_qe_bad(no_expert "--mix: cheetah_velocity has no scripted expert" --env cheetah_velocity
+                     --methods scratch --mix 1,1)
+    _metapref_qe_bad(pool_too_small "--pool-steps.*5" --methods scratch --pool-steps 5)
+    _metapref_qe_bad(mismatched_checkpoint "--pretrained: .*other architecture: layer sizes"
+                     --pretrained ${_pw}/e2e/tiny.ckpt)
+    set_tests_properties(programs.query_efficiency.bad.mismatched_checkpoint PROPERTIES
+                         FIXTURES_REQUIRED metapref_tiny_ckpt)
+    add_test(NAME programs.query_efficiency.smoke
+      COMMAND ${CMAKE_COMMAND} "-DQE=${_qe}" "-DCKPT=${_pw}/e2e/tiny.ckpt" "-DWORK=${_pw}/qe-smoke"
+        -P ${CMAKE_CURRENT_LIST_DIR}/query_efficiency.cmake)
+    set_tests_properties(programs.query_efficiency.smoke PROPERTIES FIXTURES_REQUIRED metapref_tiny_ckpt)
+    list(APPEND _tests programs.query_efficiency.smoke)
+  endif()
 
   set_tests_properties(${_tests} PROPERTIES LABELS programs TIMEOUT 300)
 endif()

@@ -1,0 +1,73 @@
+# Smoke test of examples/query_efficiency with tiny sizes (ctest driver).
+#   cmake -DQE=path -DCKPT=tiny.ckpt -DWORK=dir -P query_efficiency.cmake
+# Runs all three methods on the tiny checkpoint (16-wide, E = 2) with 1 and with 2 threads and
+# checks: results.json holds one entry per (method, budget, seed) with an accuracy in [0, 1];
+# summary.json has, per method, the mean per budget and the fewest-queries keys; accuracy.dat and
+# accuracy.gp are written (accuracy.png too when gnuplot is installed); and both thread counts
+# give the same summary (wall time excepted) and the same plot data.
+file(REMOVE_RECURSE "${WORK}")
+set(args --env point_mass --pretrained "${CKPT}" --reward-hidden 16 --ensemble 2 --queries 2,8,4 --seeds 2
+    --test 100 --pool-steps 400 --test-steps 400 --episode-steps 100 --fewshot-max-epochs 50
+    --adam-max-epochs 50 --seed 5)
+foreach(t 1 2)
+  execute_process(COMMAND ${QE} ${args} --threads ${t} --out "${WORK}/t${t}" RESULT_VARIABLE rc
+                  OUTPUT_VARIABLE out ERROR_VARIABLE err)
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "query_efficiency --threads ${t} failed (exit ${rc}):\n${out}\n${err}")
+  endif()
+  foreach(f results.json summary.json accuracy.dat accuracy.gp)
+    if(NOT EXISTS "${WORK}/t${t}/${f}")
+      message(FATAL_ERROR "query_efficiency did not write ${f}")
+    endif()
+  endforeach()
+endforeach()
+find_program(GNUPLOT gnuplot)
+if(GNUPLOT AND NOT EXISTS "${WORK}/t1/accuracy.png")
+  message(FATAL_ERROR "gnuplot is installed but accuracy.png was not written")
+endif()
+
+file(READ "${WORK}/t1/results.json" r)
+string(JSON n LENGTH "${r}")
+if(NOT n EQUAL 18)  # 3 methods x 3 budgets x 2 seeds
+  message(FATAL_ERROR "results.json: expected 18 entries, got ${n}")
+endif()
+math(EXPR last "${n} - 1")
+foreach(i RANGE ${last})
+  foreach(key method queries seed accuracy)
+    string(JSON v ERROR_VARIABLE e GET "${r}" ${i} ${key})
+    if(e)
+      message(FATAL_ERROR "results.json entry ${i} lacks `${key}`")
+    endif()
+  endforeach()
+  string(JSON acc GET "${r}" ${i} accuracy)
+  if(acc LESS 0 OR acc GREATER 1)
+    message(FATAL_ERROR "results.json entry ${i}: accuracy ${acc} outside [0, 1]")
+  endif()
+endforeach()
+string(JSON q GET "${r}" 0 queries)
+if(NOT q EQUAL 2)
+  message(FATAL_ERROR "results.json: budgets not sorted (first ${q}, expected 2)")
+endif()
+
+file(READ "${WORK}/t1/summary.json" s1)
+foreach(m fewshot init scratch)
+  string(JSON len LENGTH "${s1}" methods ${m} mean_accuracy)
+  if(NOT len EQUAL 3)
+    message(FATAL_ERROR "summary.json: ${m} has ${len} mean accuracies, expected 3")
+  endif()
+  foreach(t 0.80 0.85 0.90)
+    string(JSON v ERROR_VARIABLE e GET "${s1}" methods ${m} fewest_queries ${t})
+    if(e)
+      message(FATAL_ERROR "summary.json: ${m} lacks fewest_queries ${t}")
+    endif()
+  endforeach()
+endforeach()
+string(JSON z GET "${s1}" zero_shot_accuracy)
+string(JSON s1 REMOVE "${s1}" wall_seconds)
+file(READ "${WORK}/t2/summary.json" s2)
+string(JSON s2 REMOVE "${s2}" wall_seconds)
+file(READ "${WORK}/t1/accuracy.dat" d1)
+file(READ "${WORK}/t2/accuracy.dat" d2)
+if(NOT s1 STREQUAL s2 OR NOT d1 STREQUAL d2)
+  message(FATAL_ERROR "--threads 1 and --threads 2 differ:\n${s1}\n${s2}")
+endif()
