@@ -495,6 +495,10 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::Range(0, 1 << 20));
   app.add_option("--fewshot-max-epochs", a.fewshot.maxEpochs, "fewshot: cap on epochs in all")
       ->capture_default_str()->check(CLI::Range(1, 1 << 24));
+  app.add_option("--fewshot-min-steps", a.fewshot.minInnerSteps,
+                 "fewshot: learned-rate steps before the accuracy rule may stop (0: the authors' rule; the "
+                 "checkpoint's K matches meta-training)")
+      ->capture_default_str()->check(CLI::Range(0, 1 << 20));
   app.add_option("--adam-target", a.adam.targetAccuracy, "init, scratch: stop when an epoch's accuracy reaches it")
       ->capture_default_str()->check(CLI::Range(0.0, 1.0));
   app.add_option("--adam-max-epochs", a.adam.maxEpochs, "init, scratch: cap on epochs per update")

@@ -98,6 +98,42 @@ TEST_CASE("FewShotAdapter: stops when an epoch reaches the target, without fallb
   CHECK(test::relativeError((theta - 0.02f * g).cast<double>(), one.parameters().cast<double>()) < 1e-5);
 }
 
+TEST_CASE("FewShotAdapter: minInnerSteps delays the accuracy rule by learned-rate steps", "[meta][adapter]") {
+  Rng rng(Catch::rngSeed() + 7);
+  Model model(Net({4, 16, 1}), 3);
+  const Eigen::VectorXf theta = model.initialParameters(rng);
+  const auto labels = linearComparisons(24, rng, Eigen::Vector4d(1.0, -0.5, 0.25, 0.8));
+  const auto batch = PreferenceBatch<float>::fromComparisons(labels);
+  // Target 0: the authors' rule stops after one epoch (one step: 24 labels in one minibatch).
+  FewShotAdapter<Model> plain(model, theta, PerTensorLr(), Eigen::VectorXf::Constant(4, 0.02f), 1,
+                              {.targetAccuracy = 0.0});
+  CHECK(plain.update(labels, rng).epochs == 1);
+  // minInnerSteps 3: three epochs, each one full-batch step from the last.
+  FewShotAdapter<Model> three(model, theta, PerTensorLr(), Eigen::VectorXf::Constant(4, 0.02f), 1,
+                              {.targetAccuracy = 0.0, .minInnerSteps = 3});
+  const UpdateReport r = three.update(labels, rng);
+  CHECK(r.epochs == 3);
+  CHECK_FALSE(r.fellBackToAdam);
+  Eigen::VectorXf expected = theta, g(theta.size());
+  for (int k = 0; k < 3; ++k) {
+    model.lossAndGradient(expected, batch, g);
+    expected -= 0.02f * g;
+  }
+  CHECK(test::relativeError(expected.cast<double>(), three.parameters().cast<double>()) < 1e-4);
+  // Steps of two minibatches per epoch (minibatch 16): 3 steps take 2 epochs.
+  FewShotAdapter<Model> split(model, theta, PerTensorLr(), Eigen::VectorXf::Constant(4, 0.02f), 1,
+                              {.minibatch = 16, .targetAccuracy = 0.0, .minInnerSteps = 3});
+  CHECK(split.update(labels, rng).epochs == 2);
+  // The fallback ends the wait: a zero rate never moves, Adam takes over after 2 epochs.
+  FewShotAdapter<Model> fb(model, theta, PerTensorLr(), Eigen::VectorXf::Zero(4), 1,
+                           {.targetAccuracy = 0.0, .epochsBeforeFallback = 2, .minInnerSteps = 100});
+  const UpdateReport rf = fb.update(labels, rng);
+  CHECK(rf.fellBackToAdam);
+  CHECK(rf.epochs == 3);
+  using O = FewShotAdapter<Model>::Options;
+  CHECK_THROWS_AS((O{.minInnerSteps = -1}.validate()), InvalidArgument);
+}
+
 TEST_CASE("FewShotAdapter: falls back to Adam after 40 epochs and then reaches the target", "[meta][adapter]") {
   Rng rng(Catch::rngSeed() + 2);
   Model model(Net({4, 16, 1}), 3);

@@ -10,7 +10,8 @@
  * FewShotAdapter (Algorithm 1's reward update): reset theta to the meta-learned parameters,
  * then per minibatch one step with the learned inner rates,
  * \f[ \theta \leftarrow \theta - a \odot \nabla L_{\text{minibatch}}(\theta), \f]
- * until an epoch's accuracy reaches the target (0.95).  After `epochsBeforeFallback` (40) epochs
+ * until an epoch's accuracy reaches the target (0.95) (and, with `minInnerSteps`, at least that
+ * many steps were taken).  After `epochsBeforeFallback` (40) epochs
  * without reaching it, a fresh Adam (3e-4) continues from the adapted weights until the target
  * or `maxEpochs` (1000) epochs in all.
  *
@@ -141,10 +142,18 @@ class FewShotAdapter {
     int maxEpochs = 1000;               //!< cap on epochs in all
     int threads = 1;                    //!< member-parallel threads
     bool persistentFallbackAdam = false;  //!< keep the fallback's moments across updates (the authors' code)
+    /**
+     * Learned-rate steps before the accuracy rule may stop the adaptation (0: the authors' rule).
+     * With few labels one epoch is one step, and the meta-learned start often reaches the target
+     * before any step, so the adaptation stops after one step where meta-training took K (the
+     * inner steps its post-adaptation loss was measured after); K here restores that.
+     */
+    int minInnerSteps = 0;
     void validate() const {
       constexpr std::string_view where = "metapref::FewShotAdapter::Options::validate()";
       detail::validateUpdaterCommon(where, minibatch, targetAccuracy, maxEpochs, threads);
       if (epochsBeforeFallback < 0) detail::fail(where, "epochsBeforeFallback", ">= 0", epochsBeforeFallback);
+      if (minInnerSteps < 0) detail::fail(where, "minInnerSteps", ">= 0", minInnerSteps);
       typename nn::Adam<Scalar>::Options{.learningRate = fallbackLearningRate}.validate();
     }
   };
@@ -248,7 +257,8 @@ class FewShotAdapter {
       ++report.epochs;
       report.finalAccuracy = st.accuracy;
       report.finalLoss = st.loss;
-      if (st.accuracy >= options_.targetAccuracy) break;
+      if (st.accuracy >= options_.targetAccuracy && (report.fellBackToAdam || sgdSteps >= options_.minInnerSteps))
+        break;
     }
     return report;
   }
