@@ -41,7 +41,9 @@
  *
  * The run folder (--out) holds run.json (the run's arguments, written at the start),
  * metrics.csv (one row per evaluation, appended), labels.log, checkpoint.bin and, at the end,
- * summary.json (written atomically).  Rerunning the same command on the folder resumes from
+ * summary.json (written atomically; beside the final evaluation it holds the uniform-random
+ * policy's over max(--eval-episodes, 20) episodes, random_policy_return and
+ * random_policy_success_rate, the 0 of scripts/sweep's normalised score).  Rerunning the same command on the folder resumes from
  * its checkpoint and ends as an uninterrupted run would; a folder holding a run with other
  * arguments is refused.  The thread count is not part of a run's arguments (results do not
  * depend on it).
@@ -419,6 +421,22 @@ metapref::RunSummary runTrainer(const Args& a, metapref::AnyEnvironment env, std
   return s;
 }
 
+// The uniform-random policy on the run's task, from its own stream: the 0 of the normalised
+// score of scripts/sweep (1 is SAC on the true reward), measured beside every run over at least
+// 20 episodes (its returns spread widely with the start state, and the episodes cost no training).
+metapref::EvaluationResult evaluateRandomPolicy(metapref::AnyEnvironment env, int episodes, std::uint64_t seed) {
+  metapref::Rng rng(seed ^ 0x52414E444F4Dull);
+  const Eigen::VectorXd lo = env.actionLow(), hi = env.actionHigh();
+  Eigen::VectorXd u(lo.size());
+  return metapref::evaluatePolicy(
+      env,
+      [&](const metapref::Observation&) -> const Eigen::VectorXd& {
+        for (Eigen::Index j = 0; j < u.size(); ++j) u(j) = metapref::uniform(rng, lo(j), hi(j));
+        return u;
+      },
+      episodes, rng);
+}
+
 int run(Args a) {
   using namespace metapref;
   namespace fs = std::filesystem;
@@ -534,6 +552,9 @@ int run(Args a) {
   j["teacher"] = a.teacher;
   j["sampler"] = a.sampler;
   j["wall_seconds"] = s.wallSeconds;
+  const EvaluationResult random = evaluateRandomPolicy(env, std::max(a.evalEpisodes, 20), a.seed);
+  j["random_policy_return"] = random.meanReturn;
+  j["random_policy_success_rate"] = random.successRate;
   writeFileAtomically(a.out / "summary.json", j.dump(2) + "\n");
   std::cout << "fewshot_pbrl: " << a.method << " on " << a.env << " goal " << goal.toString() << ": return "
             << fixed(s.finalEval.meanReturn, 2) << ", success " << fixed(s.finalEval.successRate, 2)

@@ -52,7 +52,8 @@ elseif(MODE STREQUAL "summary")
   run_ok(${FEWSHOT} ${run_flags} --out "${WORK}/full")
   file(READ "${WORK}/full/summary.json" j)
   foreach(key env method seed goal queries_asked queries_labelled env_steps final_eval_return
-              final_success_rate final_goal_distance wall_seconds)
+              final_success_rate final_goal_distance wall_seconds random_policy_return
+              random_policy_success_rate)
     string(JSON v ERROR_VARIABLE e GET "${j}" ${key})
     if(e)
       message(FATAL_ERROR "summary.json lacks `${key}`:\n${j}")
