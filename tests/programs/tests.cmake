@@ -14,6 +14,7 @@
 #                                     sizes writes a checkpoint that fewshot_pbrl --method fewshot
 #                                     loads and runs to summary.json (fixture of the checks below)
 #   programs.fewshot_pbrl.bad.<env>_* their goal range and arity, a checkpoint of another family
+#   programs.sweep.smoke              scripts/sweep over tiny runs: tables, scores, rerun, resume
 # All are labelled `programs`.
 if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pbrl.cpp"
    AND EXISTS "${PROJECT_SOURCE_DIR}/examples/pretrain.cpp")
@@ -102,6 +103,15 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
       -DEXPECT_RC=2 "-DEXPECT_REGEX=--out: folder .* holds a run with other arguments" -DONE_LINE=ON -P ${_expect})
   set_tests_properties(programs.fewshot_pbrl.bad.other_run PROPERTIES FIXTURES_REQUIRED "metapref_tiny_ckpt;metapref_tiny_run")
   list(APPEND _tests programs.fewshot_pbrl.bad.other_run)
+  # scripts/sweep with tiny runs on the tiny checkpoint: tables, normalised score, rerun, resume.
+  find_program(_python3 python3)
+  if(_python3)
+    add_test(NAME programs.sweep.smoke
+      COMMAND bash ${CMAKE_CURRENT_LIST_DIR}/sweep_smoke.sh ${PROJECT_SOURCE_DIR}/scripts/sweep ${_fs}
+        ${_pw}/e2e/tiny.ckpt ${_pw}/sweep)
+    set_tests_properties(programs.sweep.smoke PROPERTIES FIXTURES_REQUIRED metapref_tiny_ckpt)
+    list(APPEND _tests programs.sweep.smoke)
+  endif()
 
   # The harder families end to end, each with its own checkpoint (a fixture of the checks after it).
   foreach(_fam cheetah_velocity:1.5 panda_reach:0.55 panda_push:0.35)
