@@ -39,9 +39,14 @@
  * another family is refused.  (A format-version-1 checkpoint has no family; then the sidecar
  * FILE.json that pretrain writes is checked if it is there.)
  *
- * The run folder (--out) holds run.json (the run's arguments, written at the start),
- * metrics.csv (one row per evaluation, appended), labels.log, checkpoint.bin and, at the end,
- * summary.json (written atomically).  Rerunning the same command on the folder resumes from
+ * The run folder (--out) holds run.json (the run's arguments, with the SHA-256 of the
+ * --pretrained file, written at the start),
+ * metrics.csv (one row per evaluation, appended), sessions.csv (one row per feedback session:
+ * the reward model's loss and accuracy before and after its update, its epochs and Adam
+ * fallback, SAC's critic and actor losses and alpha), labels.log, checkpoint.bin and, at the
+ * end, summary.json (written atomically).  Every line of the text logs carries its CRC-32: a
+ * torn last line is cut with a warning, a damaged line elsewhere stops the run naming the file
+ * and the line.  Rerunning the same command on the folder resumes from
  * its checkpoint and ends as an uninterrupted run would; a folder holding a run with other
  * arguments is refused.  The thread count is not part of a run's arguments (results do not
  * depend on it).
@@ -74,6 +79,7 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include <metapref/core/sha256.hpp>
 #include <metapref/env.hpp>
 #include <metapref/meta.hpp>
 #include <metapref/query.hpp>
@@ -290,11 +296,13 @@ void checkGoal(const Args& a, const metapref::Task& goal, const metapref::TaskFa
 }
 
 //! The run's identity: everything that changes its results (not --out, --threads, --stop-at-step).
-nlohmann::json runArguments(const Args& a, const metapref::Task& goal, std::optional<std::uint32_t> crc) {
+nlohmann::json runArguments(const Args& a, const metapref::Task& goal, const std::optional<std::string>& sha256) {
   nlohmann::json j;
   j["env"] = a.env;
   j["method"] = a.method;
-  j["pretrained_crc32"] = crc ? nlohmann::json(*crc) : nlohmann::json(nullptr);
+  // The checkpoint by its content (a CRC-32 of the whole file would be the same constant for
+  // every checkpoint, since each ends in the CRC of its own bytes).
+  j["pretrained_sha256"] = sha256 ? nlohmann::json(*sha256) : nlohmann::json(nullptr);
   j["goal"] = goal.params;
   j["queries"] = a.queries;
   j["per_session"] = a.perSession;
@@ -330,7 +338,7 @@ bool checkRunFolder(const std::filesystem::path& dir, const nlohmann::json& args
   if (!fs::exists(dir)) return false;
   if (!fs::is_directory(dir)) throw BadArgument(where + " is not a folder");
   if (!fs::exists(runJson)) {
-    for (const char* f : {"checkpoint.bin", "metrics.csv", "labels.log", "summary.json"})
+    for (const char* f : {"checkpoint.bin", "metrics.csv", "sessions.csv", "labels.log", "summary.json"})
       if (fs::exists(dir / f))
         throw BadArgument(where + " holds `" + f + "` of a run without run.json; use another --out or delete it");
     return false;
@@ -347,6 +355,8 @@ bool checkRunFolder(const std::filesystem::path& dir, const nlohmann::json& args
     const nlohmann::json there = stored.contains(it.key()) ? stored[it.key()] : nlohmann::json("(absent)");
     if (there != it.value()) {
       diff = it.key() + ": " + there.dump() + " there, " + it.value().dump() + " here";
+      if (it.key() == "pretrained_sha256")
+        diff = "another --pretrained checkpoint: SHA-256 " + there.dump() + " there, " + it.value().dump() + " here";
       break;
     }
   }
@@ -443,7 +453,7 @@ int run(Args a) {
   sizes.push_back(1);
   Model model(Model::Network(sizes), a.ensemble);
 
-  std::optional<std::uint32_t> crc;
+  std::optional<std::string> sha256;
   std::optional<FewShot> fewshot;
   std::optional<Continual> continual;
   if (needsCheckpoint) {
@@ -453,7 +463,7 @@ int run(Args a) {
       throw BadArgument("--pretrained: no such file `" + a.pretrained.string() + "`");
     try {
       const std::string bytes = readFile(a.pretrained);
-      crc = detail::crc32(bytes.data(), bytes.size());
+      sha256 = sha256Hex(bytes);
       const MetaCheckpoint<float> c = loadMetaCheckpoint<float>(a.pretrained);
       // The family: recorded in the checkpoint (format 2), else in pretrain's sidecar if present.
       std::string trained = c.taskFamily, source = "the checkpoint";
@@ -492,11 +502,12 @@ int run(Args a) {
     Rng init(a.seed ^ 0xC0FFEEull);  // PEBBLE's random start, from its own stream
     continual.emplace(Continual::fromRandom(model, init, {.threads = a.threads}));
   }
-  const nlohmann::json args = runArguments(a, goal, crc);
+  const nlohmann::json args = runArguments(a, goal, sha256);
   const bool resuming = checkRunFolder(a.out, args);
 
   // 2. The run.
   fs::create_directories(a.out);
+  for (const char* f : {"run.json", "summary.json"}) removeStaleTemporaries(a.out / f);  // a kill mid-write
   if (!resuming) {
     nlohmann::json rj;
     rj["program"] = "fewshot_pbrl";

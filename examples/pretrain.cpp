@@ -280,6 +280,8 @@ int run(const Args& a) {
   } catch (const std::filesystem::filesystem_error& e) {
     throw BadArgument("--out: cannot create the folder of `" + a.out.string() + "` (" + e.code().message() + ")");
   }
+  // Temporaries left by a pretrain killed while writing --out or its sidecar.
+  for (const std::filesystem::path& f : {a.out, std::filesystem::path(a.out.string() + ".json")}) removeStaleTemporaries(f);
   Trainer trainer(model, Learner({.innerSteps = a.innerSteps}, PerTensorLr({.initial = a.innerLr})), to);
 
   std::cerr << "pretrain: env " << a.env << ", " << nTrain << " training and " << nValid

@@ -4,6 +4,8 @@
 
 #include <catch2/catch.hpp>
 
+#include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -141,6 +143,31 @@ TEST_CASE("writeFileAtomically: a missing folder throws IoError naming the path"
   CHECK(dir.entries().empty());
 }
 
+TEST_CASE("removeStaleTemporaries: removes a killed writer's temporaries, keeps one being written",
+          "[core][file]") {
+  TempDir dir;
+  const fs::path target = dir.path() / "checkpoint.bin";
+  writeFileAtomically(target, "the real one");
+  for (const char* name : {".checkpoint.bin.tmp.aaaaaa", ".checkpoint.bin.tmp.bbbbbb", ".other.bin.tmp.cccccc",
+                           ".checkpoint.bin.tmp.toolong7"})
+    writeFileAtomically(dir.path() / name, "stale");
+  // A writer that is alive: it holds the lock on its temporary (as writeFileAtomically does).
+  const fs::path live = dir.path() / ".checkpoint.bin.tmp.bbbbbb";
+  const int fd = ::open(live.c_str(), O_RDONLY);
+  REQUIRE(fd >= 0);
+  REQUIRE(::flock(fd, LOCK_EX) == 0);
+  CHECK(removeStaleTemporaries(target) == 1);
+  CHECK(!fs::exists(dir.path() / ".checkpoint.bin.tmp.aaaaaa"));
+  CHECK(fs::exists(live));
+  CHECK(fs::exists(dir.path() / ".other.bin.tmp.cccccc"));     // another file's
+  CHECK(fs::exists(dir.path() / ".checkpoint.bin.tmp.toolong7"));  // not a mkstemp name
+  CHECK(readFile(target) == "the real one");
+  ::close(fd);  // the writer died: its lock is gone
+  CHECK(removeStaleTemporaries(target) == 1);
+  CHECK(!fs::exists(live));
+  CHECK(removeStaleTemporaries(dir.path() / "nowhere" / "x.bin") == 0);
+}
+
 TEST_CASE("readFile: a missing file throws IoError naming the path and an empty file reads empty", "[core][file]") {
   TempDir dir;
   const fs::path missing = dir.path() / "missing.txt";
@@ -170,6 +197,41 @@ TEST_CASE("crc32: the standard check value and incremental use", "[core][file]")
   CHECK(crcOf("The quick brown fox jumps over the lazy dog") == 0x414FA339u);
   const std::string a = "hello, ", b = "world";
   CHECK(detail::crc32(b.data(), b.size(), crcOf(a)) == crcOf(a + b));
+}
+
+TEST_CASE("sha256: the FIPS 180-4 example digests, incremental use, and content identity", "[core][sha256]") {
+  CHECK(sha256Hex("") == "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+  CHECK(sha256Hex("abc") == "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+  CHECK(sha256Hex("abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq") ==
+        "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1");
+  const std::string million(1000000, 'a');
+  CHECK(sha256Hex(million) == "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0");
+  // Incremental updates in odd pieces (crossing the 64-byte blocks) give the one-shot digest;
+  // lengths 55, 56 and 64 exercise the padding's block boundary.
+  Sha256 inc;
+  for (std::size_t at = 0; at < million.size();) {
+    const std::size_t n = std::min<std::size_t>(1 + at % 97, million.size() - at);
+    inc.update(million.data() + at, n);
+    at += n;
+  }
+  CHECK(inc.hex() == sha256Hex(million));
+  for (std::size_t n : {55u, 56u, 63u, 64u, 65u}) {
+    const std::string s(n, 'x');
+    Sha256 a;
+    a.update(s.substr(0, n / 2));
+    a.update(s.substr(n / 2));
+    CHECK(a.hex() == sha256Hex(s));
+  }
+  // Two files that end in the CRC-32 of their own bytes have the same CRC-32 over the whole
+  // file (the residue), whatever their content; their SHA-256 digests differ.
+  auto withCrc = [](std::string body) {
+    const std::uint32_t c = crcOf(body);
+    for (int i = 0; i < 4; ++i) body.push_back(static_cast<char>((c >> (8 * i)) & 0xFFu));
+    return body;
+  };
+  const std::string f1 = withCrc("checkpoint one"), f2 = withCrc("another checkpoint, longer");
+  CHECK(crcOf(f1) == crcOf(f2));
+  CHECK(sha256Hex(f1) != sha256Hex(f2));
 }
 
 namespace {

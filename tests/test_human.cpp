@@ -90,7 +90,8 @@ TEST_CASE("HumanLabelLog: answers round-trip through the file, duplicates are re
     CHECK_THROWS_WITH(log.append({1, 0, 1, 500, 600, Label::SecondPreferred}), Contains("already answered"));
     CHECK_THROWS_WITH(log.append({1, 3, 2, 1, 2, Label::Equal}), Contains("query index"));
   }
-  CHECK(slurp(p).find("{\"session\":0,\"query\":0,\"of\":2,\"first\":100,\"second\":200,\"label\":\"first\"}\n") == 0);
+  CHECK(slurp(p).find("{\"session\":0,\"query\":0,\"of\":2,\"first\":100,\"second\":200,\"label\":\"first\","
+                      "\"crc32\":\"") == 0);
   HumanLabelLog back(p);
   REQUIRE(back.answeredCount() == 3);
   CHECK(back.droppedLines() == 0);
@@ -140,25 +141,95 @@ TEST_CASE("HumanLabelLog: a crash mid-write leaves a torn last line that is drop
   CHECK(again.find(0, 2) == Label::Equal);
 }
 
-TEST_CASE("HumanLabelLog: unreadable lines are skipped and counted - the resume rule matches starts", "[human]") {
-  const auto p = freshFile("garbage.jsonl");
+TEST_CASE("HumanLabelLog: the resume rule matches starts and sizes", "[human]") {
+  const auto p = freshFile("resume_rule.jsonl");
   {
-    std::ofstream f(p);
-    f << "{\"session\":0,\"query\":0,\"of\":2,\"first\":10,\"second\":15,\"label\":\"first\"}\n"
-      << "not json at all\n"
-      << "{\"session\":0,\"query\":1,\"of\":2,\"first\":20,\"second\":25,\"label\":\"maybe\"}\n"
-      << "{\"session\":0,\"query\":9,\"of\":2,\"first\":20,\"second\":25,\"label\":\"first\"}\n"
-      << "{\"session\":0,\"query\":0,\"of\":2,\"first\":10,\"second\":15,\"label\":\"second\"}\n";
+    HumanLabelLog log(p);
+    log.append({0, 0, 2, 10, 15, Label::FirstPreferred});
   }
   HumanLabelLog log(p);
-  CHECK(log.droppedLines() == 4);  // garbage, unknown label, index out of range, duplicate
   CHECK(log.answeredCount() == 1);
-  CHECK(log.find(0, 0) == Label::FirstPreferred);  // the first answer wins
+  CHECK(log.find(0, 0) == Label::FirstPreferred);
   // Same starts: session 0 continues.  Other starts or another size: a new session 1.
   CHECK(log.resume(queries(10, 2)).session == 0);
   CHECK(log.resume(queries(11, 2)).session == 1);
   CHECK(!log.resume(queries(11, 2)).answers[0]);
   CHECK(log.resume(queries(10, 3)).session == 1);
+}
+
+TEST_CASE("HumanLabelLog: every damaged line is refused naming file and line; a lost final newline is kept",
+          "[human][logs]") {
+  const auto p = freshFile("damaged.jsonl");
+  {
+    HumanLabelLog log(p);
+    log.append({0, 0, 3, 10, 15, Label::FirstPreferred});
+    log.append({0, 1, 3, 20, 25, Label::SecondPreferred});
+    log.append({0, 2, 3, 30, 35, Label::Equal});
+    log.appendStop(0);
+  }
+  const std::string intact = slurp(p);
+  auto write = [&](const std::string& text) {
+    std::ofstream f(p, std::ios::binary | std::ios::trunc);
+    f << text;
+  };
+  auto refusal = [&]() -> std::string {
+    try {
+      HumanLabelLog log(p, [](const std::string&) {});
+    } catch (const FormatError& e) {
+      return e.what();
+    }
+    return "(nothing thrown)";
+  };
+  auto replaced = [&](const std::string& from, const std::string& to) {
+    std::string t = intact;
+    const auto at = t.find(from);
+    REQUIRE(at != std::string::npos);
+    return t.replace(at, from.size(), to);
+  };
+  const std::string line2 = intact.substr(intact.find('\n') + 1, intact.find('\n', intact.find('\n') + 1) - intact.find('\n'));
+  SECTION("a lost final newline: every answer is kept") {
+    write(intact.substr(0, intact.size() - 1));
+    HumanLabelLog log(p, [](const std::string&) { FAIL("no warning expected"); });
+    CHECK(log.answeredCount() == 3);
+    CHECK(log.stopped());
+    CHECK(slurp(p) == intact);
+  }
+  SECTION("a changed session") {
+    write(replaced("{\"session\":0,\"query\":1", "{\"session\":1,\"query\":1"));
+    CHECK_THAT(refusal(), Contains("damaged.jsonl` line 2: damaged (its CRC-32 does not match"));
+  }
+  SECTION("a changed label") {
+    write(replaced("\"label\":\"equal\"", "\"label\":\"first\""));
+    CHECK_THAT(refusal(), Contains("damaged.jsonl` line 3: damaged"));
+  }
+  SECTION("a changed start") {
+    write(replaced("\"first\":20,", "\"first\":21,"));
+    CHECK_THAT(refusal(), Contains("line 2: damaged"));
+  }
+  SECTION("two lines joined") {
+    std::string t = intact;
+    t.erase(t.find('\n'), 1);
+    write(t);
+    CHECK_THAT(refusal(), Contains("line 1: damaged"));
+  }
+  SECTION("a line cut in the middle of the file") {
+    std::string t = intact;
+    t.erase(t.find('\n') + 10, line2.size() - 11);
+    write(t);
+    CHECK_THAT(refusal(), Contains("line 2: damaged"));
+  }
+  SECTION("a duplicated answer (an intact line twice)") {
+    write(intact + line2);
+    CHECK_THAT(refusal(), Contains("line 5: not an answer or stop record, or an answer logged twice"));
+  }
+  SECTION("a removed crc32 (a line of an older metapref)") {
+    write("{\"session\":0,\"query\":0,\"of\":2,\"first\":10,\"second\":15,\"label\":\"first\"}\n");
+    CHECK_THAT(refusal(), Contains("line 1: damaged"));
+  }
+  SECTION("an empty line") {
+    write(replaced("\n", "\n\n"));
+    CHECK_THAT(refusal(), Contains("line 2: damaged"));
+  }
 }
 
 TEST_CASE("sceneFunction: scenes rebuilt from observations, goal removed - others draw nothing", "[human]") {

@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <fstream>
 #include <optional>
+#include <sstream>
+#include <cmath>
 
 #include <metapref/env.hpp>
 #include <metapref/meta.hpp>
@@ -129,7 +131,11 @@ std::string thrownMessage(F&& f) {
   return "(nothing thrown)";
 }
 
-std::string withoutWallTime(const std::string& csvLine) { return csvLine.substr(0, csvLine.rfind(',')); }
+// A metrics.csv row without its last two columns (wall_seconds and the crc32 that covers it).
+std::string withoutWallTime(const std::string& csvLine) {
+  const std::string noCrc = csvLine.substr(0, csvLine.rfind(','));
+  return noCrc.substr(0, noCrc.rfind(','));
+}
 
 }  // namespace
 
@@ -201,8 +207,54 @@ TEST_CASE("PreferenceRL: a run killed mid-way and restarted ends as an uninterru
   REQUIRE(la.size() == lb.size());  // no duplicated or missing rows
   for (std::size_t i = 1; i < la.size(); ++i) CHECK(withoutWallTime(la[i]) == withoutWallTime(lb[i]));
   CHECK(readLines(dirA / "labels.log") == readLines(dirB / "labels.log"));
+  CHECK(readLines(dirA / "sessions.csv") == readLines(dirB / "sessions.csv"));
   std::filesystem::remove_all(dirA);
   std::filesystem::remove_all(dirB);
+}
+
+TEST_CASE("PreferenceRL: sessions.csv logs the reward model before and after each update and SAC's losses",
+          "[trainer][logs]") {
+  const auto dir = freshDir("sessions");
+  Trainer t = makePebble(dir);
+  const RunSummary s = t.run();
+  const auto lines = readLines(dir / "sessions.csv");
+  REQUIRE(s.sessions == 3);
+  REQUIRE(lines.size() == 4);
+  CHECK(lines[0] == SessionRow::header());
+  std::vector<std::vector<double>> rows;
+  for (std::size_t i = 1; i < lines.size(); ++i) {
+    std::string payload;
+    REQUIRE(verifyCheckedLine(lines[i], ',', payload));
+    std::vector<double> v;
+    std::stringstream ss(payload);
+    for (std::string cell; std::getline(ss, cell, ',');) v.push_back(std::stod(cell));
+    REQUIRE(v.size() == 16);
+    rows.push_back(v);
+  }
+  const std::vector<double> steps{100, 250, 400}, asked{4, 8, 10};
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const auto& r = rows[i];
+    CHECK(r[0] == static_cast<double>(i));
+    CHECK(r[1] == steps[i]);
+    CHECK(r[2] == asked[i]);
+    CHECK(r[4] == 1.0);                   // updated
+    CHECK(r[7] < r[5]);                   // Adam lowered the loss on the labels it trained on
+    CHECK(r[8] >= 0.0);
+    CHECK(r[8] <= 1.0);
+    CHECK(r[9] >= 1.0);                   // epochs
+    CHECK(r[12] == 0.0);                  // no Adam fallback in PEBBLE
+    if (i == 0)
+      CHECK(r[15] == 0.0);  // alpha: none before the first SAC update
+    else
+      CHECK(r[15] > 0.0);
+    CHECK(std::isfinite(r[13]));
+    CHECK(std::isfinite(r[14]));
+  }
+  CHECK(rows[0][13] == 0.0);  // the first session ends the warm-up: no SAC update yet
+  CHECK(rows[1][13] > 0.0);
+  CHECK(rows[2][11] == t.lastUpdate().finalAccuracy);
+  CHECK(rows[2][9] == t.lastUpdate().epochs);
+  std::filesystem::remove_all(dir);
 }
 
 TEST_CASE("PreferenceRL: answers in the label log are replayed, not asked again", "[trainer][resume]") {
@@ -233,25 +285,281 @@ TEST_CASE("PreferenceRL: answers in the label log are replayed, not asked again"
   std::filesystem::remove_all(dir);
 }
 
-TEST_CASE("LabelLog: a torn last line is dropped and the log resumes", "[trainer]") {
+TEST_CASE("PreferenceRL: a kill while a session is appended to labels.log asks again only that session, once",
+          "[trainer][resume][logs]") {
+  const auto dir = freshDir("tornappend");
+  std::vector<std::size_t> sizes, counts;
+  std::vector<int> events;
+  auto make = [&](std::int64_t stopAt) {
+    Rng init(1);
+    auto o = smallRun();
+    o.checkpointEvery = 0;
+    using T = PreferenceRL<AnyEnvironment, RecordingUpdater, query::UniformSampler, RecordingTeacher>;
+    T t(pointMassOn({1.0, 0.0}), smallSac(),
+        RecordingUpdater{Pebble::fromRandom(smallModel(), init, {.maxEpochs = 5}), &counts, &events},
+        query::QuerySchedule<query::UniformSampler>{}, RecordingTeacher{&sizes, &events}, o, dir);
+    t.stopAtStep(stopAt);
+    return t.run();
+  };
+  make(300);  // sessions at 100 and 250 answered and logged
+  REQUIRE(sizes.size() == 2);
+  // The kill came while the session at 250 was being appended (its line half written) and before
+  // its checkpoint: the folder holds the checkpoint of step 100 and a torn last line.
+  std::filesystem::remove(dir / "checkpoint.bin");
+  make(101);  // the checkpoint after the first session (the log replays it, nothing is asked)
+  REQUIRE(sizes.size() == 2);
+  const std::string log = readFile(dir / "labels.log");
+  const std::size_t lastLine = log.rfind('\n', log.size() - 2) + 1;
+  {
+    std::ofstream out(dir / "labels.log", std::ios::binary | std::ios::trunc);
+    out << log.substr(0, lastLine + (log.size() - lastLine) / 2);
+  }
+  sizes.clear();
+  const RunSummary s = make(-1);
+  CHECK(sizes == std::vector<std::size_t>{4, 2});  // the torn session again, then the last one
+  CHECK(s.queriesAsked == 10);
+  const auto lines = readLines(dir / "labels.log");
+  REQUIRE(lines.size() == 4);  // the header and one line per session, none twice
+  for (std::size_t i = 1; i < lines.size(); ++i) CHECK(lines[i].rfind(std::to_string(i - 1) + " ", 0) == 0);
+  CHECK(LabelLog(dir / "labels.log").size() == 10);
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("PreferenceRL: with the noisy teacher, a resumed run replays the log and ends bit-identically",
+          "[trainer][resume][noisy]") {
+  using NoisyTrainer = PreferenceRL<AnyEnvironment, Pebble, query::DisagreementSampler, NoisyTeacher>;
+  auto make = [](const std::filesystem::path& dir, std::int64_t checkpointEvery) {
+    Rng init(103);
+    auto o = smallRun();
+    o.checkpointEvery = checkpointEvery;
+    return NoisyTrainer(pointMassOn({-0.75, 0.8}), smallSac(), Pebble::fromRandom(smallModel(), init, {.maxEpochs = 20}),
+                        query::QuerySchedule<query::DisagreementSampler>(query::DisagreementSampler(query::PoolOptions{})),
+                        NoisyTeacher(NoisyTeacherOptions::preset("noisy")), o, dir);
+  };
+  const auto dirA = freshDir("noisyA"), dirB = freshDir("noisyB");
+  NoisyTrainer a = make(dirA, 200);
+  const RunSummary sa = a.run();
+  SECTION("stopped after the first session, resumed from its checkpoint") {
+    NoisyTrainer b = make(dirB, 200);
+    b.stopAtStep(120);  // the session at 100 and its checkpoint
+    CHECK(b.run().stoppedEarly);
+  }
+  SECTION("killed while the checkpoint after a session was written: the log replays the session") {
+    {
+      NoisyTrainer b = make(dirB, 200);
+      b.stopAtStep(240);
+      CHECK(b.run().stoppedEarly);
+    }
+    const std::string at200 = readFile(dirB / "checkpoint.bin");
+    {
+      NoisyTrainer b = make(dirB, 200);
+      b.stopAtStep(300);  // the session at 250 answered and logged
+      CHECK(b.run().stoppedEarly);
+    }
+    // Its checkpoint never landed: the one of step 200 is still there, with a stale temporary.
+    writeFileAtomically(dirB / "checkpoint.bin", at200);
+    writeFileAtomically(dirB / ".checkpoint.bin.tmp.AbC123", "half a checkpoint");
+  }
+  NoisyTrainer b2 = make(dirB, 200);
+  const RunSummary sb = b2.run();
+  CHECK(sb.resumed);
+  CHECK(sb.queriesAsked == sa.queriesAsked);
+  CHECK(sb.queriesLabelled == sa.queriesLabelled);
+  CHECK(sb.finalEval.meanReturn == sa.finalEval.meanReturn);
+  CHECK((b2.agent().actorParameters().array() == a.agent().actorParameters().array()).all());
+  CHECK((b2.agent().criticParameters().array() == a.agent().criticParameters().array()).all());
+  CHECK((b2.updater()->parameters().array() == a.updater()->parameters().array()).all());
+  CHECK(readLines(dirA / "labels.log") == readLines(dirB / "labels.log"));
+  CHECK(!std::filesystem::exists(dirB / ".checkpoint.bin.tmp.AbC123"));  // a stale temporary is removed
+  // The noisy teacher drew from the run's stream (one value per answered pair, beta = 1).
+  const LabelLog log(dirA / "labels.log");
+  REQUIRE(log.find(0));
+  CHECK(log.find(0)->draws == log.find(0)->answers.size());
+  std::filesystem::remove_all(dirA);
+  std::filesystem::remove_all(dirB);
+}
+
+namespace {
+
+// Writes `text` as the whole content of `path`.
+void writeText(const std::filesystem::path& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << text;
+}
+
+std::string readText(const std::filesystem::path& path) { return readFile(path); }
+
+LabelLog::Session sessionOf(std::int64_t s, std::uint64_t draws, std::vector<LabelLog::Entry> answers) {
+  return LabelLog::Session{.session = s, .draws = draws, .stop = false, .answers = std::move(answers)};
+}
+
+}  // namespace
+
+TEST_CASE("LabelLog: sessions round-trip, one line each with its CRC-32", "[trainer][logs]") {
   const auto dir = freshDir("labellog");
   std::filesystem::create_directories(dir);
   const auto path = dir / "labels.log";
   {
     LabelLog log(path);
-    log.append(0, 0, {Label::SecondPreferred, 5, 9});
-    log.append(0, 1, {Label::Skipped, 7, 11});
+    log.append(sessionOf(0, 7, {{Label::SecondPreferred, 5, 9}, {Label::Skipped, 7, 11}}));
+    log.append(LabelLog::Session{.session = 1, .draws = 0, .stop = true, .answers = {{Label::Equal, 3, 4}}});
+    CHECK_THROWS_AS(log.append(sessionOf(1, 0, {})), InvalidArgument);  // never twice
   }
-  {
-    std::ofstream torn(path, std::ios::app);
-    torn << "1 0 1 3";  // crash mid-write: no newline
-  }
+  const auto lines = readLines(path);
+  REQUIRE(lines.size() == 3);
+  CHECK(lines[0] == LabelLog::kHeader);
+  std::string payload;
+  CHECK(verifyCheckedLine(lines[1], ' ', payload));
+  CHECK(payload == "0 7 0 2 1 5 9 3 7 11");
   LabelLog log(path);
-  CHECK(log.size() == 2);
-  REQUIRE(log.find(0, 0));
-  CHECK(log.find(0, 0)->label == Label::SecondPreferred);
-  CHECK(log.find(0, 0)->secondStart == 9);
-  CHECK(!log.find(1, 0));
+  CHECK(log.sessions() == 2);
+  CHECK(log.size() == 3);
+  REQUIRE(log.find(0));
+  CHECK(log.find(0)->draws == 7);
+  CHECK(log.find(0)->answers[0].label == Label::SecondPreferred);
+  CHECK(log.find(0)->answers[1].secondStart == 11);
+  CHECK(log.find(0)->line == 2);
+  REQUIRE(log.find(1));
+  CHECK(log.find(1)->stop);
+  CHECK(!log.find(2));
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("LabelLog: a torn last line is cut with a warning, any other damage is refused naming file and line",
+          "[trainer][logs]") {
+  const auto dir = freshDir("labellog_damage");
+  std::filesystem::create_directories(dir);
+  const auto path = dir / "labels.log";
+  {
+    LabelLog log(path);
+    log.append(sessionOf(0, 4, {{Label::SecondPreferred, 5, 9}, {Label::FirstPreferred, 7, 11}}));
+    log.append(sessionOf(1, 2, {{Label::FirstPreferred, 13, 21}}));
+  }
+  const std::string intact = readText(path);
+  const auto lines = readLines(path);
+  std::vector<std::string> warnings;
+  auto sink = [&](const std::string& w) { warnings.push_back(w); };
+  using Catch::Matchers::Contains;
+  SECTION("torn last line (a crash mid-append): cut, and the next append starts a fresh line") {
+    writeText(path, intact + "2 0 0 1 1 4");
+    LabelLog log(path, sink);
+    CHECK(log.sessions() == 2);
+    REQUIRE(warnings.size() == 1);
+    CHECK_THAT(warnings[0], Contains("labels.log` line 4: torn last line"));
+    CHECK(readText(path) == intact);
+    log.append(sessionOf(2, 0, {{Label::Equal, 1, 4}}));
+    CHECK(LabelLog(path).sessions() == 3);
+  }
+  SECTION("a lost final newline only: the line is kept and the newline written back") {
+    writeText(path, intact.substr(0, intact.size() - 1));
+    LabelLog log(path, sink);
+    CHECK(log.sessions() == 2);
+    CHECK(warnings.empty());
+    CHECK(readText(path) == intact);
+  }
+  SECTION("a flipped label") {
+    std::string bad = intact;
+    const auto at = bad.find(lines[1]) + std::string("0 4 0 2 ").size();
+    REQUIRE(bad[at] == '1');
+    bad[at] = '0';
+    writeText(path, bad);
+    CHECK_THAT(thrownMessage<FormatError>([&] { LabelLog l(path, sink); }),
+               Contains("labels.log` line 2: damaged (its CRC-32 does not match"));
+  }
+  SECTION("two lines joined (a lost newline in the middle)") {
+    std::string bad = intact;
+    bad.erase(bad.find('\n', bad.find(lines[1])), 1);
+    writeText(path, bad);
+    CHECK_THAT(thrownMessage<FormatError>([&] { LabelLog l(path, sink); }), Contains("labels.log` line 2: damaged"));
+  }
+  SECTION("a line torn in the middle of the file") {
+    writeText(path, lines[0] + "\n" + lines[1].substr(0, 6) + "\n" + lines[2] + "\n");
+    CHECK_THAT(thrownMessage<FormatError>([&] { LabelLog l(path, sink); }), Contains("labels.log` line 2: damaged"));
+  }
+  SECTION("a duplicated line") {
+    writeText(path, intact + lines[2] + "\n");
+    CHECK_THAT(thrownMessage<FormatError>([&] { LabelLog l(path, sink); }),
+               Contains("line 4: session 1 is already logged on line 3"));
+  }
+  SECTION("a labels.log of the older format (one answer per line, no CRC)") {
+    writeText(path, "0 0 1 5 9\n0 1 2 7 11\n");
+    CHECK_THAT(thrownMessage<FormatError>([&] { LabelLog l(path, sink); }), Contains("labels.log` line 1: damaged"));
+  }
+  std::filesystem::remove_all(dir);
+}
+
+TEST_CASE("MetricsLog: every row carries its CRC-32; a torn last row is cut, other damage refused",
+          "[trainer][logs]") {
+  const auto dir = freshDir("metricslog");
+  std::filesystem::create_directories(dir);
+  const auto path = dir / "metrics.csv";
+  auto row = [](std::int64_t step, double ret) {
+    MetricsRow r;
+    r.envSteps = step;
+    r.eval.meanReturn = ret;
+    return r;
+  };
+  {
+    MetricsLog log(path);
+    CHECK(log.append(row(100, -12.5)));
+    CHECK(log.append(row(200, -3.25)));
+    CHECK(!log.append(row(200, 1.0)));  // already logged
+  }
+  const std::string intact = readText(path);
+  const auto lines = readLines(path);
+  REQUIRE(lines.size() == 3);
+  CHECK(lines[0] == MetricsRow::header());
+  std::string payload;
+  CHECK(verifyCheckedLine(lines[1], ',', payload));
+  CHECK(payload == row(100, -12.5).csv());
+  std::vector<std::string> warnings;
+  auto sink = [&](const std::string& w) { warnings.push_back(w); };
+  using Catch::Matchers::Contains;
+  SECTION("intact: resumes after the last step") {
+    CHECK(MetricsLog(path, sink).lastLoggedStep() == 200);
+    CHECK(warnings.empty());
+  }
+  SECTION("a torn last row is cut, so that the next row is not glued onto it") {
+    writeText(path, intact + "300,0,0,0,0,0,0,-1");
+    MetricsLog log(path, sink);
+    CHECK(log.lastLoggedStep() == 200);
+    REQUIRE(warnings.size() == 1);
+    CHECK_THAT(warnings[0], Contains("metrics.csv` line 4: torn last line"));
+    CHECK(log.append(row(300, -1.0)));
+    const auto after = readLines(path);
+    REQUIRE(after.size() == 4);
+    CHECK(verifyCheckedLine(after[3], ',', payload));
+    CHECK(MetricsLog(path).lastLoggedStep() == 300);
+  }
+  SECTION("a changed step") {
+    std::string bad = intact;
+    bad.replace(bad.find("\n200,") + 1, 3, "900");
+    writeText(path, bad);
+    CHECK_THAT(thrownMessage<FormatError>([&] { MetricsLog l(path, sink); }),
+               Contains("metrics.csv` line 3: damaged (its CRC-32 does not match"));
+  }
+  SECTION("a changed return") {
+    std::string bad = intact;
+    bad.replace(bad.find("-12.5"), 5, "+10.0");
+    writeText(path, bad);
+    CHECK_THAT(thrownMessage<FormatError>([&] { MetricsLog l(path, sink); }), Contains("metrics.csv` line 2: damaged"));
+  }
+  SECTION("two rows joined") {
+    std::string bad = intact;
+    bad.erase(bad.find('\n', bad.find(lines[1])), 1);
+    writeText(path, bad);
+    CHECK_THAT(thrownMessage<FormatError>([&] { MetricsLog l(path, sink); }), Contains("metrics.csv` line 2: damaged"));
+  }
+  SECTION("rows out of step order (each one intact)") {
+    writeText(path, lines[0] + "\n" + lines[2] + "\n" + lines[1] + "\n");
+    CHECK_THAT(thrownMessage<FormatError>([&] { MetricsLog l(path, sink); }),
+               Contains("metrics.csv` line 3: env_steps, expected > 200 (rows in order), got 100"));
+  }
+  SECTION("the header of an older metapref (no crc32 column)") {
+    writeText(path, "env_steps,queries_asked,queries_labelled,queries_skipped,teacher_agreement,reward_accuracy,"
+                    "reward_epochs,eval_return,eval_success,eval_goal_distance,wall_seconds\n");
+    CHECK_THAT(thrownMessage<FormatError>([&] { MetricsLog l(path, sink); }), Contains("metrics.csv` line 1: damaged"));
+  }
   std::filesystem::remove_all(dir);
 }
 
@@ -462,7 +770,7 @@ TEST_CASE("PreferenceRL: a resume with another method, updater, environment or p
     writeFileAtomically(dir / "checkpoint.bin", bytes);
     Trainer t = makePebble(dir, 3, 0, "pebble");
     CHECK_THAT(thrownMessage<FormatError>([&] { t.run(); }),
-               Contains("format version") && Contains("expected 2, got 1"));
+               Contains("format version") && Contains("expected 3, got 1"));
   }
   SECTION("the same arguments resume") {
     Trainer t = makePebble(dir, 3, 0, "pebble");

@@ -7,9 +7,11 @@
 #define METAPREF_CORE_HPP
 
 #include "metapref/core/check.hpp"
+#include "metapref/core/checked_lines.hpp"
 #include "metapref/core/errors.hpp"
 #include "metapref/core/file.hpp"
 #include "metapref/core/parallel.hpp"
 #include "metapref/core/random.hpp"
+#include "metapref/core/sha256.hpp"
 
 #endif

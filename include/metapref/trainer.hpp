@@ -9,5 +9,6 @@
 #include "metapref/trainer/label_log.hpp"
 #include "metapref/trainer/metrics.hpp"
 #include "metapref/trainer/preference_rl.hpp"
+#include "metapref/trainer/session_log.hpp"
 
 #endif

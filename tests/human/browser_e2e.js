@@ -82,7 +82,13 @@ function fail(msg) { throw new Error(msg); }
     await page.screenshot({ path: path.join(outDir, "web_teacher_done.png") });
     await waitFor(() => fs.existsSync(path.join(runDir, "result.txt")), 30000, "result.txt");
 
-    const rows = fs.readFileSync(path.join(runDir, "labels.log"), "utf8").trim().split("\n").map(l => l.split(" ").map(Number));
+    // labels.log: a header, then one line per session: session draws stop count (label first second)... crc32
+    const rows = [];
+    for (const l of fs.readFileSync(path.join(runDir, "labels.log"), "utf8").trim().split("\n")) {
+      if (l.startsWith("#")) continue;
+      const f = l.split(" ").map(Number);
+      for (let i = 0; i < f[3]; ++i) rows.push([f[0], i, f[4 + 3 * i]]);
+    }
     const got = rows.map(r => r[2]);
     if (JSON.stringify(got) !== JSON.stringify(expected)) fail(`trainer labels ${JSON.stringify(got)}, expected ${JSON.stringify(expected)}`);
     const order = rows.map(r => `${r[0]}:${r[1]}`).join(",");

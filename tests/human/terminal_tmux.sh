@@ -3,7 +3,9 @@
 #  Run A: session 1 answered with 1, 2, =; session 2 with s, 1, q (stop feedback).
 #  Run B: one answer, the program killed mid-session, restarted: the answered comparison is not
 #         asked again, and the trainer gets the logged answer plus the new ones.
-# The trainer's labels.log (<session> <index> <label> ...) shows what reached it, in order.
+# The trainer's labels.log (after its header, one line per session: <session> <draws> <stop>
+# <count> then <label> <first> <second> per answer, then the line's CRC-32) shows what reached
+# it, in order.
 # Usage: terminal_tmux.sh <human_label_session program> <work dir in the build tree>
 set -euo pipefail
 prog=$1
@@ -30,7 +32,7 @@ expect() {  # expect <text> [seconds]
   exit 1
 }
 key() { t send-keys -t pbrl -l -- "$1"; }
-labels() { awk '{printf "%s ", $3}' "$1/labels.log" | sed 's/ $//'; }
+labels() { awk '!/^#/ { for (i = 5; i < 5 + 3 * $4; i += 3) printf "%s ", $i }' "$1/labels.log" | sed 's/ $//'; }
 
 # Run A.
 start "$work/a"
@@ -55,7 +57,7 @@ start "$work/b"
 expect "Session 1: comparison 1 of 3"
 key 2; expect "Session 1: comparison 2 of 3"
 t kill-session -t pbrl
-[ ! -f "$work/b/labels.log" ] || [ ! -s "$work/b/labels.log" ] || { echo "run B: the trainer got labels before the session ended" >&2; exit 1; }
+[ ! -f "$work/b/labels.log" ] || ! grep -qv '^#' "$work/b/labels.log" || { echo "run B: the trainer got labels before the session ended" >&2; exit 1; }
 start "$work/b"
 expect "Session 1: comparison 2 of 3 | answered 1 of 6"
 screen | grep -q "comparison 1 of 3" && { echo "run B: comparison 1 asked again" >&2; exit 1; }

@@ -4,6 +4,8 @@
 # summary:  runs --method fewshot to the end and checks summary.json's documented keys.
 # resume:   stops a run mid-way (--stop-at-step), reruns the same command, and compares the
 #           summary and metrics.csv with an uninterrupted run (wall time excepted).
+# other_checkpoint: pretrain a second checkpoint (another seed, same sizes), stop a run made with
+#           the first one, and rerun it with the second: refused (exit 2, names the checkpoint).
 # family:   for -DENV=<name> (and -DGOAL0=<first goal value>): pretrain writes WORK/<name>.ckpt
 #           with the family's own defaults except tiny sizes (and --episode-steps 100, checked in
 #           the sidecar), then fewshot_pbrl --method fewshot loads it and runs to summary.json.
@@ -30,7 +32,7 @@ function(metrics_without_wall dir outvar)
   file(STRINGS "${dir}/metrics.csv" lines)
   set(res "")
   foreach(l IN LISTS lines)
-    string(REGEX REPLACE ",[^,]*$" "" l "${l}")
+    string(REGEX REPLACE ",[^,]*,[^,]*$" "" l "${l}")  # wall_seconds and its crc32
     list(APPEND res "${l}")
   endforeach()
   set(${outvar} "${res}" PARENT_SCOPE)
@@ -67,7 +69,7 @@ elseif(MODE STREQUAL "summary")
      OR NOT gx EQUAL -0.75)
     message(FATAL_ERROR "unexpected summary:\n${j}")
   endif()
-  foreach(f run.json metrics.csv labels.log checkpoint.bin)
+  foreach(f run.json metrics.csv sessions.csv labels.log checkpoint.bin)
     if(NOT EXISTS "${WORK}/full/${f}")
       message(FATAL_ERROR "the run folder lacks ${f}")
     endif()
@@ -96,6 +98,25 @@ elseif(MODE STREQUAL "resume")
   if(NOT la STREQUAL lb)
     message(FATAL_ERROR "resumed labels.log differs")
   endif()
+  file(READ "${WORK}/whole/sessions.csv" sa)
+  file(READ "${WORK}/killed/sessions.csv" sb)
+  if(NOT sa STREQUAL sb)
+    message(FATAL_ERROR "resumed sessions.csv differs:\n${sa}\nvs\n${sb}")
+  endif()
+elseif(MODE STREQUAL "other_checkpoint")
+  set(ckpt2 "${WORK}/tiny-seed2.ckpt")
+  file(REMOVE_RECURSE "${WORK}/other")
+  file(REMOVE "${ckpt2}" "${ckpt2}.json")
+  run_ok(${PRETRAIN} --env point_mass --out "${ckpt2}" --seed 2 --outer-steps 1 --steps-per-task 300
+         --comparisons-per-task 40 --validation-comparisons 40 ${model_flags} --support 8 --query 8
+         --eval-every 1 --validation-batches 1 --threads 2)
+  run_ok(${FEWSHOT} ${run_flags} --out "${WORK}/other" --stop-at-step 250)
+  string(REPLACE "${ckpt}" "${ckpt2}" flags2 "${run_flags}")
+  execute_process(COMMAND ${FEWSHOT} ${flags2} --out "${WORK}/other" RESULT_VARIABLE rc ERROR_VARIABLE err)
+  if(NOT rc EQUAL 2 OR NOT err MATCHES "another --pretrained checkpoint: SHA-256")
+    message(FATAL_ERROR "a resume with another --pretrained was not refused (exit ${rc}):\n${err}")
+  endif()
+  run_ok(${FEWSHOT} ${run_flags} --out "${WORK}/other")  # the same checkpoint still resumes
 elseif(MODE STREQUAL "family")
   set(fckpt "${WORK}/${ENV}.ckpt")
   set(frun "${WORK}/${ENV}-run")

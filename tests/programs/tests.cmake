@@ -10,6 +10,8 @@
 #   programs.pretrain.tiny            a few outer steps write a checkpoint (fixture)
 #   programs.fewshot_pbrl.summary     a tiny fewshot run writes summary.json with every key
 #   programs.fewshot_pbrl.resume      a run stopped mid-way and rerun ends as an uninterrupted one
+#   programs.fewshot_pbrl.resume_other_checkpoint  a stopped run rerun with another --pretrained
+#                                     checkpoint (another pretrain seed) is refused
 #   programs.family.<env>             cheetah_velocity, panda_reach, panda_push: pretrain with tiny
 #                                     sizes writes a checkpoint that fewshot_pbrl --method fewshot
 #                                     loads and runs to summary.json (fixture of the checks below)
@@ -91,8 +93,12 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   set_tests_properties(programs.pretrain.tiny PROPERTIES FIXTURES_SETUP metapref_tiny_ckpt)
   set_tests_properties(programs.fewshot_pbrl.summary PROPERTIES FIXTURES_REQUIRED metapref_tiny_ckpt
                        FIXTURES_SETUP metapref_tiny_run)
-  set_tests_properties(programs.fewshot_pbrl.resume PROPERTIES FIXTURES_REQUIRED metapref_tiny_ckpt)
-  list(APPEND _tests programs.pretrain.tiny programs.fewshot_pbrl.summary programs.fewshot_pbrl.resume)
+  add_test(NAME programs.fewshot_pbrl.resume_other_checkpoint
+    COMMAND ${CMAKE_COMMAND} ${_e2e_args} -DMODE=other_checkpoint -P ${_e2e})
+  set_tests_properties(programs.fewshot_pbrl.resume programs.fewshot_pbrl.resume_other_checkpoint
+                       PROPERTIES FIXTURES_REQUIRED metapref_tiny_ckpt)
+  list(APPEND _tests programs.pretrain.tiny programs.fewshot_pbrl.summary programs.fewshot_pbrl.resume
+       programs.fewshot_pbrl.resume_other_checkpoint)
   # Checks that need the checkpoint or the finished run.
   _metapref_bad(mismatched_checkpoint "--pretrained: .*other architecture: layer sizes" --method fewshot
                 --pretrained ${_pw}/e2e/tiny.ckpt)

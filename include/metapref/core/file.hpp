@@ -5,7 +5,9 @@
  *
  * Every file metapref writes goes through writeFileAtomically(): the bytes go to a temporary file
  * in the same folder, which is fsync'ed and renamed over the target, and the folder is fsync'ed,
- * so a crash leaves either the old file or the new one, never a torn one.
+ * so a crash leaves either the old file or the new one, never a torn one.  The temporary file
+ * `.<name>.tmp.XXXXXX` is locked (flock) by its writer until it is renamed, so that
+ * removeStaleTemporaries() can remove the ones a killed writer left, and only those.
  *
  * Binary formats are little-endian; BinaryReader throws FormatError on any read past the end.
  */
@@ -13,6 +15,7 @@
 #define METAPREF_CORE_FILE_HPP
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -26,6 +29,7 @@
 #include <string>
 #include <string_view>
 #include <type_traits>
+#include <vector>
 
 #include "metapref/core/check.hpp"
 #include "metapref/core/errors.hpp"
@@ -72,6 +76,7 @@ inline void writeFileAtomically(const std::filesystem::path& path, std::string_v
   std::string tmpl = (dir / hidden).string();
   const int fd = ::mkstemp(tmpl.data());
   if (fd < 0) detail::fail<IoError>(where, "cannot create a temporary file in `" + dir.string() + "`: " + detail::errnoText());
+  (void)::flock(fd, LOCK_EX);  // held until the rename: the file is not stale while we write it
   std::size_t done = 0;
   while (done < bytes.size()) {
     const ssize_t w = ::write(fd, bytes.data() + done, bytes.size() - done);
@@ -90,17 +95,49 @@ inline void writeFileAtomically(const std::filesystem::path& path, std::string_v
     ::unlink(tmpl.c_str());
     detail::fail<IoError>(where, "cannot sync `" + tmpl + "`: " + err);
   }
-  ::close(fd);
   if (::rename(tmpl.c_str(), path.c_str()) != 0) {
     const std::string err = detail::errnoText();
     ::unlink(tmpl.c_str());
+    ::close(fd);
     detail::fail<IoError>(where, "cannot rename onto `" + path.string() + "`: " + err);
   }
+  ::close(fd);
   const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
   if (dfd >= 0) {
     ::fsync(dfd);
     ::close(dfd);
   }
+}
+
+/**
+ * Removes the temporary files `.<name>.tmp.XXXXXX` of writeFileAtomically(path, ...) that a
+ * killed writer left behind: only those whose lock no live process holds (a file being written
+ * right now is kept).  Returns how many were removed.
+ */
+inline std::size_t removeStaleTemporaries(const std::filesystem::path& path) {
+  namespace fs = std::filesystem;
+  const fs::path dir = path.has_parent_path() ? path.parent_path() : fs::path(".");
+  std::string prefix(".");
+  prefix += path.filename().string();
+  prefix += ".tmp.";
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return 0;
+  std::vector<fs::path> candidates;
+  for (const fs::directory_entry& e : fs::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.size() == prefix.size() + 6 && name.compare(0, prefix.size(), prefix) == 0) candidates.push_back(e.path());
+  }
+  std::size_t removed = 0;
+  for (const fs::path& p : candidates) {
+    const int fd = ::open(p.c_str(), O_RDONLY | O_NOFOLLOW);
+    if (fd < 0) continue;
+    struct stat held{}, named{};
+    if (::flock(fd, LOCK_EX | LOCK_NB) == 0 && ::fstat(fd, &held) == 0 && ::stat(p.c_str(), &named) == 0 &&
+        held.st_dev == named.st_dev && held.st_ino == named.st_ino && ::unlink(p.c_str()) == 0)
+      ++removed;
+    ::close(fd);
+  }
+  return removed;
 }
 
 /**

@@ -7,16 +7,20 @@
  * is acknowledged to the person or returned to the trainer:
  *
  * @code
- *   {"session":2,"query":0,"of":6,"first":10412,"second":7310,"label":"first"}
- *   {"session":2,"stop":true}
+ *   {"session":2,"query":0,"of":6,"first":10412,"second":7310,"label":"first","crc32":"3f0c9a1e"}
+ *   {"session":2,"stop":true,"crc32":"8b41d2c7"}
  * @endcode
  *
  * `first` / `second` are the segments' start indices (global transition indices in the replay
  * buffer), `of` the number of queries in the session, and `label` one of "first", "second",
  * "equal", "skip" (metapref::Label).  A stop line records that the person ended feedback for the
- * run.  Opening a log reads it back; a torn last line (no newline: a crash mid-write) is dropped
- * and cut off the file, so the next append starts on a clean line; other unreadable lines are
- * skipped and counted (droppedLines()).
+ * run.  Every line ends with the member "crc32", the CRC-32 of the line's object without it
+ * (core/checked_lines.hpp).  Opening a log reads it back; a torn last line (no newline and a
+ * failing CRC: a crash mid-write) is cut off the file with a warning, so the next append starts
+ * on a clean line (droppedLines()); a last line that lost only its newline is kept.  Any other
+ * damaged or unreadable line (a changed character, joined lines, a duplicate answer) is refused
+ * with a FormatError naming the file and the line: an answer is never dropped silently and then
+ * asked again.
  *
  * Resume: a session of queries q_0..q_{n-1} continues the latest logged session whose answers all
  * fit it (same `of` = n, and for each logged query index i the same two starts as q_i); its logged
@@ -25,9 +29,6 @@
  */
 #ifndef METAPREF_TEACHER_HUMAN_LOG_HPP
 #define METAPREF_TEACHER_HUMAN_LOG_HPP
-
-#include <fcntl.h>
-#include <unistd.h>
 
 #include <cstdint>
 #include <filesystem>
@@ -39,6 +40,7 @@
 #include <vector>
 
 #include "metapref/core/check.hpp"
+#include "metapref/core/checked_lines.hpp"
 #include "metapref/core/file.hpp"
 #include "metapref/preference/comparison.hpp"
 
@@ -72,24 +74,19 @@ class HumanLabelLog {
 
   HumanLabelLog() = default;
   //! Opens and reads the log at `path` (created on the first append); empty: memory only.
-  explicit HumanLabelLog(std::filesystem::path path) : path_(std::move(path)) {
-    if (path_.empty() || !std::filesystem::exists(path_)) return;
-    const std::string bytes = readFile(path_);
-    std::size_t end = bytes.size();
-    if (!bytes.empty() && bytes.back() != '\n') {
-      end = bytes.rfind('\n');
-      end = end == std::string::npos ? 0 : end + 1;
-      ++dropped_;
-      cutTo(end);
-    }
-    std::size_t pos = 0;
-    while (pos < end) {
-      const std::size_t nl = bytes.find('\n', pos);
-      const std::string_view line(bytes.data() + pos, nl - pos);
-      pos = nl + 1;
-      if (line.empty()) continue;
-      if (!parseLine(line)) ++dropped_;
-    }
+  explicit HumanLabelLog(std::filesystem::path path, const WarningSink& warn = warnOnStderr) : path_(std::move(path)) {
+    if (path_.empty()) return;
+    const std::vector<CheckedLine> lines =
+        readCheckedLines(path_, LineFormat::jsonObject(), {}, [&](const std::string& w) {
+          ++dropped_;
+          warn(w);
+        });
+    for (const CheckedLine& l : lines)
+      if (!parseLine(l.text))
+        detail::fail<FormatError>("metapref::HumanLabelLog::HumanLabelLog()",
+                                  "`" + path_.string() + "` line " + std::to_string(l.number) +
+                                      ": not an answer or stop record, or an answer logged twice: \"" +
+                                      l.text.substr(0, 100) + "\"");
   }
 
   const std::filesystem::path& path() const { return path_; }
@@ -97,7 +94,7 @@ class HumanLabelLog {
   const std::vector<Answer>& answers() const { return answers_; }
   //! Number of answers (skips included): what counts against the budget.
   std::int64_t answeredCount() const { return static_cast<std::int64_t>(answers_.size()); }
-  //! Torn or unreadable lines found when the log was opened.
+  //! Torn last lines cut when the log was opened (0 or 1).
   std::size_t droppedLines() const { return dropped_; }
   //! Whether the person stopped feedback for the run.
   bool stopped() const { return stopped_; }
@@ -153,14 +150,16 @@ class HumanLabelLog {
                          ",\"second\":" + std::to_string(a.second) + ",\"label\":\"";
       line += labelName(a.label);
       line += "\"}";
-      appendLineDurably(path_, line);
+      appendLineDurably(path_, checkedLine(line, LineFormat::jsonObject()));
     }
     record(a);
   }
 
   //! Records durably that the person stopped feedback for the run (in `session`).
   void appendStop(std::int64_t session) {
-    if (!path_.empty()) appendLineDurably(path_, "{\"session\":" + std::to_string(session) + ",\"stop\":true}");
+    if (!path_.empty())
+      appendLineDurably(path_, checkedLine("{\"session\":" + std::to_string(session) + ",\"stop\":true}",
+                                           LineFormat::jsonObject()));
     stopped_ = true;
     maxSession_ = std::max(maxSession_, session);
   }
@@ -170,16 +169,6 @@ class HumanLabelLog {
     sessions_[a.session].push_back(answers_.size());
     answers_.push_back(a);
     maxSession_ = std::max(maxSession_, a.session);
-  }
-
-  void cutTo(std::size_t size) {
-    constexpr std::string_view where = "metapref::HumanLabelLog::HumanLabelLog()";
-    const int fd = ::open(path_.c_str(), O_WRONLY);
-    if (fd < 0) detail::fail<IoError>(where, "cannot open `" + path_.string() + "`: " + detail::errnoText());
-    const bool ok = ::ftruncate(fd, static_cast<off_t>(size)) == 0 && ::fsync(fd) == 0;
-    const std::string err = ok ? std::string() : detail::errnoText();
-    ::close(fd);
-    if (!ok) detail::fail<IoError>(where, "cannot cut the torn last line of `" + path_.string() + "`: " + err);
   }
 
   // A flat JSON object of integer, string and boolean values, as append() writes it.

@@ -20,17 +20,21 @@
  *      from fresh critics.  This is B-Pref's order at that step (first session and reward
  *      learning, then the critic reset, then learned-reward updates);
  *   4. every `evalEvery` steps, a deterministic evaluation on the true reward, appended to
- *      metrics.csv; every `checkpointEvery` steps and after every session, a checkpoint.
+ *      metrics.csv; every `checkpointEvery` steps and after every session, a checkpoint.  Each
+ *      session also appends a row to sessions.csv (trainer/session_log.hpp: the reward model's
+ *      loss and accuracy before and after its update, SAC's latest losses and alpha).
  *
  * Methods are updater choices: FewShotAdapter (reset to the meta-learned model and adapt: the
  * paper's method), ContinualAdam from a random start (PEBBLE) or from the meta-learned start
  * (Init), and no updater (SAC on the true reward).
  *
  * Resume: a run folder holds checkpoint.bin (written atomically), metrics.csv and labels.log
- * (both append-only and flushed).  run() on a folder with a checkpoint continues from it with
- * the same random stream, and answers logged after that checkpoint are replayed, not re-asked,
- * so a run killed at any point and restarted loses no labelled query and ends as an
- * uninterrupted run would (the pre-exploration's running standard deviation and phase are in
+ * (both append-only and flushed, every line with its CRC-32).  run() on a folder with a
+ * checkpoint continues from it with the same random stream, and sessions logged after that
+ * checkpoint are replayed, not re-asked (labels.log holds one line per session, with the count
+ * of random values its teacher drew, which the replay skips), so a run killed at any point and
+ * restarted loses no labelled query, asks none twice and ends as an uninterrupted run would,
+ * also with a teacher that draws random numbers (the pre-exploration's running standard deviation and phase are in
  * the checkpoint).  The checkpoint records the run's identity (environment, task, method,
  * updater kind, seed and the options that shape the run before totalSteps), and a resume with
  * other ones is refused with an InvalidArgument naming the first difference; totalSteps,
@@ -69,6 +73,7 @@
 #include "metapref/teacher/scripted.hpp"
 #include "metapref/trainer/label_log.hpp"
 #include "metapref/trainer/metrics.hpp"
+#include "metapref/trainer/session_log.hpp"
 
 namespace metapref {
 
@@ -278,6 +283,7 @@ class PreferenceRL {
     if (!runDir_.empty()) std::filesystem::create_directories(runDir_);
     metrics_ = MetricsLog(runDir_.empty() ? std::filesystem::path{} : runDir_ / "metrics.csv");
     labelLog_ = LabelLog(runDir_.empty() ? std::filesystem::path{} : runDir_ / "labels.log");
+    sessionLog_ = SessionLog(runDir_.empty() ? std::filesystem::path{} : runDir_ / "sessions.csv");
   }
 
   const Options& options() const { return options_; }
@@ -314,6 +320,8 @@ class PreferenceRL {
    */
   RunSummary run() {
     RunSummary summary;
+    // A kill while a checkpoint was written leaves its temporary file: remove the unheld ones.
+    if (!runDir_.empty()) removeStaleTemporaries(checkpointPath());
     if (!runDir_.empty() && std::filesystem::exists(checkpointPath())) {
       loadCheckpoint();
       summary.resumed = true;
@@ -362,7 +370,7 @@ class PreferenceRL {
       // 3. agent update: intrinsic reward at steps W+1 .. E, then the learned (or true) one.
       if (t_ > options_.warmupSteps && buffer_.size() >= 1) {
         if (t_ <= options_.preExplorationEnd())
-          agent_.update(buffer_, entropy_, rng_);
+          lastSac_ = agent_.update(buffer_, entropy_, rng_);
         else
           updateOnTaskReward();
       }
@@ -418,9 +426,9 @@ class PreferenceRL {
   // One agent update on the learned reward, or on the true one for the SAC oracle.
   void updateOnTaskReward() {
     if (source_)
-      agent_.update(buffer_, *source_, rng_);
+      lastSac_ = agent_.update(buffer_, *source_, rng_);
     else
-      agent_.update(buffer_, trueReward_, rng_);
+      lastSac_ = agent_.update(buffer_, trueReward_, rng_);
   }
 
   void evaluateNow() {
@@ -454,28 +462,41 @@ class PreferenceRL {
       if (!recentReturns_.empty()) mean /= static_cast<double>(recentReturns_.size());
       teacher_.setMargin(adaptiveMargin(mean, options_.segmentLength, env_.maxEpisodeSteps()));
     }
-    // Answers logged by an earlier (interrupted) run of this session are replayed, not re-asked.
+    // Answers logged by an earlier (interrupted) run of this session are replayed, not re-asked;
+    // the stream then skips the values the teacher drew, as if it had answered again.
     std::vector<Label> answers(queries.size(), Label::Skipped);
-    bool allLogged = true;
-    for (std::size_t i = 0; i < queries.size(); ++i) {
-      const auto e = labelLog_.find(sessions_, static_cast<std::int64_t>(i));
-      if (!e || e->firstStart != queries[i].first.start || e->secondStart != queries[i].second.start) {
-        allLogged = false;
-        break;
-      }
-      answers[i] = e->label;
-    }
     bool stop = false;
-    if (!allLogged) {
+    if (const LabelLog::Session* logged = labelLog_.find(sessions_)) {
+      const std::string at = "`" + labelLog_.path().string() + "` line " + std::to_string(logged->line) + ": session " +
+                             std::to_string(sessions_);
+      if (logged->answers.size() > queries.size())
+        detail::fail<FormatError>("metapref::PreferenceRL::session()", at + ": logged answers",
+                                  "<= " + std::to_string(queries.size()) + " (the queries of this run)",
+                                  logged->answers.size());
+      for (std::size_t i = 0; i < logged->answers.size(); ++i) {
+        const LabelLog::Entry& e = logged->answers[i];
+        if (e.firstStart != queries[i].first.start || e.secondStart != queries[i].second.start)
+          detail::fail<FormatError>("metapref::PreferenceRL::session()",
+                                    at + ", query " + std::to_string(i) + ": logged buffer positions (the log holds another run's answers)",
+                                    std::to_string(queries[i].first.start) + " " + std::to_string(queries[i].second.start),
+                                    std::to_string(e.firstStart) + " " + std::to_string(e.secondStart));
+        answers[i] = e.label;
+      }
+      rng_.discard(logged->draws);
+      stop = logged->stop;
+    } else {
+      const Rng before = rng_;
       FeedbackSession fb = labelSession(teacher_, queries, rng_);
       if (fb.labels.size() > queries.size())
         detail::fail("metapref::PreferenceRL::session()", "labels returned by the teacher",
                      "<= " + std::to_string(queries.size()), fb.labels.size());
+      LabelLog::Session record{
+          .session = sessions_, .draws = detail::drawsBetween(before, rng_), .stop = fb.stop, .answers = {}};
       for (std::size_t i = 0; i < fb.labels.size(); ++i) {
         answers[i] = fb.labels[i];
-        labelLog_.append(sessions_, static_cast<std::int64_t>(i),
-                         {fb.labels[i], queries[i].first.start, queries[i].second.start});
+        record.answers.push_back({fb.labels[i], queries[i].first.start, queries[i].second.start});
       }
+      labelLog_.append(std::move(record));
       stop = fb.stop;
     }
     const ScriptedTeacher oracle;
@@ -499,17 +520,39 @@ class PreferenceRL {
     bool anyDecisive = false;
     for (const Comparison& c : labelled_)
       anyDecisive = anyDecisive || c.label == Label::FirstPreferred || c.label == Label::SecondPreferred;
+    SessionRow row;
+    row.session = sessions_ - 1;
+    row.envSteps = t_;
+    row.queriesAsked = asked_;
+    row.labels = static_cast<std::int64_t>(labelled_.size());
+    row.criticLoss = lastSac_.criticLoss;
+    row.actorLoss = lastSac_.actorLoss;
+    row.alpha = lastSac_.alpha;
     if (anyDecisive) {
+      // The model on every label so far, before and after the update (no random draws).
+      const auto batch = Model::Batch::fromComparisons(labelled_);
+      const auto members = static_cast<double>(updater_->model().members());
+      row.lossBefore = updater_->model().loss(updater_->parameters(), batch) / members;
+      row.accuracyBefore = updater_->model().accuracy(updater_->parameters(), batch).memberMean;
       lastReport_ = updater_->update(labelled_, rng_);
       source_->update(updater_->parameters(), buffer_);
+      row.updated = true;
+      row.lossAfter = updater_->model().loss(updater_->parameters(), batch) / members;
+      row.accuracyAfter = updater_->model().accuracy(updater_->parameters(), batch).memberMean;
+      row.epochs = lastReport_.epochs;
+      row.lastEpochLoss = lastReport_.finalLoss;
+      row.lastEpochAccuracy = lastReport_.finalAccuracy;
+      row.adamFallback = lastReport_.fellBackToAdam;
     }
+    sessionLog_.append(row);
     if (progress_) progress_(RunProgress{t_, options_.totalSteps, sessions_, metricsRow(), "session"});
   }
 
   // ---- checkpoint ----
   static constexpr std::uint32_t kMagic = 0x4C52504Du;  // "MPRL"
-  // Version 2 added the run's identity and the pre-exploration state; version 1 files are refused.
-  static constexpr std::uint32_t kVersion = 2;
+  // Version 2 added the run's identity and the pre-exploration state, version 3 the last SAC
+  // losses (for sessions.csv) with the one-line-per-session labels.log; older files are refused.
+  static constexpr std::uint32_t kVersion = 3;
 
   //! What a resumed run must share with the run that wrote the checkpoint, as (name, value).
   std::vector<std::pair<std::string, std::string>> identity() const {
@@ -633,6 +676,9 @@ class PreferenceRL {
     }
     w.put<std::uint8_t>(criticReset_ ? 1 : 0);
     entropy_.save(w);
+    w.put<double>(lastSac_.criticLoss);
+    w.put<double>(lastSac_.actorLoss);
+    w.put<double>(lastSac_.alpha);
     w.putChecksum();
     writeFileAtomically(checkpointPath(), w.bytes());
   }
@@ -646,7 +692,7 @@ class PreferenceRL {
     const auto version = r.get<std::uint32_t>();
     if (version != kVersion)
       detail::fail<FormatError>(r.where(),
-                                "format version (version 1 is an older metapref's; resume it with that version or "
+                                "format version (versions 1 and 2 are older metapref's; resume them with that version or "
                                 "start a new run folder)",
                                 kVersion, version);
     // The run's identity: expected = the checkpoint's value, got = this trainer's.
@@ -721,6 +767,9 @@ class PreferenceRL {
     }
     criticReset_ = r.get<std::uint8_t>() != 0;
     entropy_.load(r);
+    lastSac_.criticLoss = r.get<double>();
+    lastSac_.actorLoss = r.get<double>();
+    lastSac_.alpha = r.get<double>();
     r.expectEnd();
     started_ = true;
   }
@@ -741,6 +790,7 @@ class PreferenceRL {
   rl::StateEntropyReward entropy_;
   MetricsLog metrics_;
   LabelLog labelLog_;
+  SessionLog sessionLog_;
   ProgressCallback progress_;
 
   Observation obs_;
@@ -752,6 +802,7 @@ class PreferenceRL {
   std::deque<double> recentReturns_;
   std::vector<Comparison> labelled_;
   UpdateReport lastReport_;
+  rl::SacStats lastSac_;  // the latest agent update's losses (for sessions.csv)
   EvaluationResult lastEval_;
   std::int64_t stopAt_ = -1;
 };
