@@ -9,7 +9,7 @@
  *            [--comparisons-per-task N] [--validation-comparisons N] [--segment-length K]
  *            [--reward-hidden H1,H2,...] [--ensemble E] [--inner-steps K] [--inner-lr A]
  *            [--outer-lr LR] [--tasks-per-batch T] [--support S] [--query Q]
- *            [--eval-every N] [--validation-batches N] [--threads N]
+ *            [--eval-every N] [--validation-batches N] [--checkpoint-every N] [--threads N]
  *
  * Steps:
  *  1. offline data for the family's training and validation tasks (TaskFamily::train and
@@ -26,6 +26,14 @@
  *  4. the best-validation parameters and rates are written atomically to --out; the checkpoint
  *     records the task family (fewshot_pbrl refuses a checkpoint of another family), and a
  *     sidecar FILE.json holds the run's settings and validation result for people.
+ *
+ * Resume.  Every --checkpoint-every outer steps (default 100; 0: never) the meta-training's state
+ * goes atomically to FILE.resume: the trainer's parameters, rates and Adam state, the random
+ * stream, the best parameters and the validations so far, and the run's arguments.  Rerunning
+ * the same command after a crash rebuilds the data and comparisons (the same seed gives the same
+ * ones), continues from that file and writes bit for bit the checkpoint of an uninterrupted run;
+ * FILE.resume is removed once FILE is written.  A rerun with other arguments is refused (exit 2,
+ * naming the first difference); --threads and --checkpoint-every may change.
  *
  * Defaults.  Everything that depends on the family comes from its FamilyDefaults in the
  * registry (envs/any_environment.hpp: the paper's and the authors' settings, e.g. segments of
@@ -52,6 +60,7 @@
 #include <filesystem>
 #include <iostream>
 #include <mutex>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -102,8 +111,92 @@ struct Args {
   int query = 0;              // (family)
   int evalEvery = 0;          // (family)
   int validationBatches = 0;  // (family)
+  std::int64_t checkpointEvery = 100;
+  std::int64_t stopAtStep = -1;  // hidden: stop after this outer step as if killed (tests)
   int threads = 1;
 };
+
+//! The run's identity: every argument that changes the result (not --out, --threads, cadence).
+nlohmann::json runArguments(const Args& a) {
+  nlohmann::json j;
+  j["env"] = a.env;
+  j["seed"] = a.seed;
+  j["outer_steps"] = a.outerSteps;
+  j["train_tasks"] = a.trainTasks;
+  j["data"] = a.data;
+  j["steps_per_task"] = a.stepsPerTask;
+  j["comparisons_per_task"] = a.comparisonsPerTask;
+  j["validation_comparisons"] = a.validationComparisons;
+  j["segment_length"] = a.segmentLength;
+  j["mix"] = a.mix;
+  j["noise"] = a.noise;
+  j["sac_warmup"] = a.sacWarmup;
+  j["sac_hidden"] = a.sacHidden;
+  j["sac_batch_size"] = a.sacBatchSize;
+  j["episode_steps"] = a.episodeSteps;
+  j["reward_hidden"] = a.rewardHidden;
+  j["ensemble"] = a.ensemble;
+  j["inner_steps"] = a.innerSteps;
+  j["inner_lr"] = a.innerLr;
+  j["outer_lr"] = a.outerLr;
+  j["tasks_per_batch"] = a.tasksPerBatch;
+  j["support"] = a.support;
+  j["query"] = a.query;
+  j["eval_every"] = a.evalEvery;
+  j["validation_batches"] = a.validationBatches;
+  return j;
+}
+
+// FILE.resume: magic, version, the arguments (JSON), the trainer's checkpoint bytes, the
+// training state (MetaTrainState), CRC-32 of everything before it.
+constexpr char kResumeMagic[9] = "MPPRERES";
+constexpr std::uint32_t kResumeVersion = 1;
+
+struct ResumePoint {
+  nlohmann::json arguments;
+  metapref::MetaCheckpoint<float> checkpoint;
+  metapref::MetaTrainState<float> state;
+};
+
+void writeResumePoint(const std::filesystem::path& path, const nlohmann::json& args, const Trainer& trainer,
+                      const metapref::MetaTrainState<float>& state) {
+  metapref::BinaryWriter w;
+  w.putArray(kResumeMagic, 8);
+  w.put<std::uint32_t>(kResumeVersion);
+  w.putString(args.dump());
+  w.putString(metapref::encodeMetaCheckpoint(trainer.checkpoint()));
+  state.save(w);
+  w.putChecksum();
+  metapref::writeFileAtomically(path, w.bytes());
+}
+
+//! Reads FILE.resume; a damaged or foreign file is a BadArgument naming it.
+ResumePoint readResumePoint(const std::filesystem::path& path) {
+  const std::string bytes = metapref::readFile(path);
+  const std::string hint = " (delete `" + path.string() + "` to start the meta-training over)";
+  try {
+    metapref::BinaryReader r(bytes, path.string());
+    r.verifyTrailingChecksum();
+    char magic[8];
+    r.getArray(magic, 8);
+    if (std::string_view(magic, 8) != std::string_view(kResumeMagic, 8))
+      throw BadArgument("`" + path.string() + "` is not a pretrain resume file (bad magic)" + hint);
+    const auto version = r.get<std::uint32_t>();
+    if (version != kResumeVersion)
+      throw BadArgument("`" + path.string() + "`: resume format version " + std::to_string(version) + ", expected " +
+                        std::to_string(kResumeVersion) + hint);
+    ResumePoint p;
+    p.arguments = nlohmann::json::parse(r.getString());
+    p.checkpoint = metapref::decodeMetaCheckpoint<float>(r.getString(std::size_t{1} << 40), path.string());
+    p.state.load(r);
+    r.expectEnd();
+    return p;
+  } catch (const metapref::FormatError& e) {
+    throw BadArgument(std::string("`") + path.string() + "`: damaged resume file: " + e.what() + hint);
+  } catch (const nlohmann::json::exception& e) {
+    throw BadArgument(std::string("`") + path.string() + "`: damaged resume file (arguments): " + e.what() + hint);
+  }
+}
 
 //! Fills the (family) fields that were not given on the command line.
 void applyFamilyDefaults(Args& a, const CLI::App& app, const metapref::FamilyDefaults& d) {
@@ -161,6 +254,16 @@ struct Progress {
               << " post " << fixed(v.postAdaptQueryAccuracy, 3) << "  " << fixed(seconds(), 1) << " s\n";
     runningLoss = 0.0;
     runningCount = 0;
+  }
+  // Resume points: FILE.resume every `checkpointEvery` outer steps; `stopAt` stops there.
+  std::filesystem::path resumePath;
+  const nlohmann::json* arguments = nullptr;
+  std::int64_t checkpointEvery = 0, stopAt = -1;
+  bool onResumePoint(const Trainer& t, const metapref::MetaTrainState<float>& st) {
+    const bool stop = st.done == stopAt;
+    if (stop || (checkpointEvery > 0 && st.done % checkpointEvery == 0 && st.done < total))
+      writeResumePoint(resumePath, *arguments, t, st);
+    return stop;
   }
 };
 
@@ -280,9 +383,29 @@ int run(const Args& a) {
   } catch (const std::filesystem::filesystem_error& e) {
     throw BadArgument("--out: cannot create the folder of `" + a.out.string() + "` (" + e.code().message() + ")");
   }
-  // Temporaries left by a pretrain killed while writing --out or its sidecar.
-  for (const std::filesystem::path& f : {a.out, std::filesystem::path(a.out.string() + ".json")}) removeStaleTemporaries(f);
+  // Temporaries left by a pretrain killed while writing --out, its sidecar or its resume file.
+  const std::filesystem::path resumePath = a.out.string() + ".resume";
+  for (const std::filesystem::path& f : {a.out, std::filesystem::path(a.out.string() + ".json"), resumePath})
+    removeStaleTemporaries(f);
   Trainer trainer(model, Learner({.innerSteps = a.innerSteps}, PerTensorLr({.initial = a.innerLr})), to);
+  // A resume point of an interrupted run: it must be this run's (checked before any work).
+  const nlohmann::json args = runArguments(a);
+  std::optional<ResumePoint> resume;
+  if (std::filesystem::exists(resumePath)) {
+    resume = readResumePoint(resumePath);
+    for (auto it = args.begin(); it != args.end(); ++it) {
+      const nlohmann::json there = resume->arguments.contains(it.key()) ? resume->arguments[it.key()] : nlohmann::json("(absent)");
+      if (there != it.value())
+        throw BadArgument("--out: `" + resumePath.string() + "` holds the meta-training of a run with other arguments (" +
+                          it.key() + ": " + there.dump() + " there, " + it.value().dump() +
+                          " here); rerun it with its arguments, or delete the file to start over");
+    }
+    try {
+      trainer.checkCompatible("`" + resumePath.string() + "`", resume->checkpoint);
+    } catch (const FormatError& e) {
+      throw BadArgument(std::string("--out: ") + e.what());
+    }
+  }
 
   std::cerr << "pretrain: env " << a.env << ", " << nTrain << " training and " << nValid
             << " validation tasks, seed " << a.seed << "; collecting " << a.stepsPerTask << " transitions per task "
@@ -315,6 +438,10 @@ int run(const Args& a) {
   progress.train = &train;
   progress.total = a.outerSteps;
   progress.tty = isatty(fileno(stderr)) != 0;
+  progress.resumePath = resumePath;
+  progress.arguments = &args;
+  progress.checkpointEvery = a.checkpointEvery;
+  progress.stopAt = a.stopAtStep;
   {
     // Fixed training meta-batches for the train metrics, from their own stream (so reporting
     // does not move the training stream).
@@ -323,8 +450,20 @@ int run(const Args& a) {
     progress.trainBatches.resize(static_cast<std::size_t>(std::max(1, a.validationBatches / 2)));
     for (auto& mb : progress.trainBatches) s.sample(reportRng, mb);
   }
-  const MetaTrainReport report = trainer.train(train, valid, rng, progress);
+  MetaTrainReport report;
+  if (resume) {
+    std::cerr << "pretrain: resuming at outer step " << resume->state.done << "/" << a.outerSteps << " from `"
+              << resumePath.string() << "`\n";
+    trainer.restore(std::move(resume->checkpoint), "`" + resumePath.string() + "`");
+    report = trainer.resumeTraining(resume->state, train, valid, rng, progress);
+  } else {
+    report = trainer.train(train, valid, rng, progress);
+  }
   if (progress.tty) std::cerr << "\r\033[K";
+  if (a.stopAtStep >= 0 && trainer.outerSteps() == a.stopAtStep && a.stopAtStep < a.outerSteps) {
+    std::cerr << "pretrain: stopped at outer step " << a.stopAtStep << " (--stop-at-step); rerun to resume\n";
+    return 0;
+  }
   if (report.diverged) {
     std::cerr << "pretrain: the outer loss or its gradient became non-finite at outer step " << trainer.outerSteps()
               << "; keeping the best parameters so far\n";
@@ -361,6 +500,7 @@ int run(const Args& a) {
   side["comparisons_per_task"] = a.comparisonsPerTask;
   side["validation_comparisons"] = a.validationComparisons;
   writeFileAtomically(a.out.string() + ".json", side.dump(2) + "\n");
+  std::filesystem::remove(resumePath);  // the run is complete
   const Eigen::VectorXf rates = trainer.innerRates();
   std::ostringstream rs;
   for (Eigen::Index i = 0; i < rates.size(); ++i) rs << (i ? "," : "") << rates(i);
@@ -463,6 +603,10 @@ int main(int argc, char** argv) {
                  "fixed validation meta-batches; " +
                      perFamily([&](const FamilyDefaults& d) { return num(d.validationBatches); }))
       ->check(CLI::Range(1, 1 << 20));
+  app.add_option("--checkpoint-every", a.checkpointEvery,
+                 "outer steps between resume points in FILE.resume (0: none); a rerun continues from it")
+      ->capture_default_str()->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 40));
+  app.add_option("--stop-at-step", a.stopAtStep, "")->group("");  // hidden: stop as if killed (tests)
   app.add_option("--threads", a.threads, "worker threads (results do not depend on it)")
       ->capture_default_str()->check(CLI::Range(1, 256));
   return program::parseAndRun(

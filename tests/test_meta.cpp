@@ -456,6 +456,69 @@ TEST_CASE("MetaTrainer: training validates, reports, keeps the best and is threa
   CHECK(rep3.stoppedByCallback);
 }
 
+TEST_CASE("MetaTrainer: a train() call resumed from the state after any outer step ends bit-identically",
+          "[meta][resume]") {
+  Rng data(Catch::rngSeed() + 12);
+  const TaskSet train = randomTaskSet(3, 12, data), valid = randomTaskSet(2, 12, data);
+  // Every step's state through its bytes, and the trainer's checkpoint of the same moment.
+  struct Saver {
+    std::vector<std::string> states;
+    std::vector<MetaCheckpoint<float>> checkpoints;
+    void onResumePoint(const MetaTrainer<SmallModel>& t, const MetaTrainState<float>& st) {
+      BinaryWriter w;
+      st.save(w);
+      states.push_back(w.bytes());
+      checkpoints.push_back(t.checkpoint());
+    }
+  };
+  for (const bool roundRobin : {false, true}) {
+    CAPTURE(roundRobin);
+    auto options = smallTrainer().options();
+    options.batches.roundRobin = roundRobin;  // its position is part of the state
+    auto make = [&] { return MetaTrainer<SmallModel>(SmallModel(SmallNet({4, 8, 1}), 2), Maml<>({.innerSteps = 2}), options); };
+    auto a = make();
+    Rng ra(7);
+    a.initialize(ra);
+    Saver saver;
+    const MetaTrainReport ra1 = a.train(train, valid, ra, saver);
+    REQUIRE(saver.states.size() == 6);
+    for (std::size_t k = 0; k < saver.states.size(); ++k) {
+      CAPTURE(k);
+      auto b = make();
+      b.restore(saver.checkpoints[k]);
+      MetaTrainState<float> st;
+      BinaryReader r(saver.states[k], "state");
+      st.load(r);
+      r.expectEnd();
+      CHECK(st.done == static_cast<std::int64_t>(k + 1));
+      Rng rb(99);  // any stream: the state sets it
+      const MetaTrainReport rb1 = b.resumeTraining(st, train, valid, rb);
+      CHECK(b.parameters().cwiseEqual(a.parameters()).all());
+      CHECK(b.rateParameters().cwiseEqual(a.rateParameters()).all());
+      CHECK(b.optimizer().secondMoment().cwiseEqual(a.optimizer().secondMoment()).all());
+      CHECK(b.outerSteps() == a.outerSteps());
+      CHECK(rb1.steps == ra1.steps);
+      CHECK(rb1.bestStep == ra1.bestStep);
+      CHECK(rb1.best.outerLoss == ra1.best.outerLoss);
+      CHECK(rb1.validations.size() == ra1.validations.size());
+      CHECK(rb1.lastOuterLoss == ra1.lastOuterLoss);
+      CHECK(rb == ra);
+    }
+  }
+  auto t = smallTrainer();
+  Rng r(1);
+  t.initialize(r);
+  MetaTrainState<float> bad;
+  bad.done = 7;
+  CHECK_THROWS_WITH(t.resumeTraining(bad, train, valid, r), Contains("outer steps done in the state"));
+  bad.done = 2;
+  bad.bestTheta.setZero(3);
+  CHECK_THROWS_WITH(t.resumeTraining(bad, train, valid, r), Contains("best parameters"));
+  bad.bestTheta.resize(0);
+  bad.startRng = "not a generator";
+  CHECK_THROWS_AS(t.resumeTraining(bad, train, valid, r), FormatError);
+}
+
 namespace {
 std::string readAll(const std::filesystem::path& p) { return readFile(p); }
 void writeAll(const std::filesystem::path& p, const std::string& s) {

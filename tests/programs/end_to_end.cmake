@@ -6,6 +6,10 @@
 #           summary and metrics.csv with an uninterrupted run (wall time excepted).
 # other_checkpoint: pretrain a second checkpoint (another seed, same sizes), stop a run made with
 #           the first one, and rerun it with the second: refused (exit 2, names the checkpoint).
+# pretrain_resume: pretrain stopped after outer step 3 of 6 (--stop-at-step) leaves only
+#           FILE.resume; a rerun with another --outer-steps or --seed is refused (exit 2), the same
+#           command (other --threads and --checkpoint-every) ends with the bytes of an
+#           uninterrupted run's checkpoint and sidecar and removes FILE.resume and stale temporaries.
 # family:   for -DENV=<name> (and -DGOAL0=<first goal value>): pretrain writes WORK/<name>.ckpt
 #           with the family's own defaults except tiny sizes (and --episode-steps 100, checked in
 #           the sidecar), then fewshot_pbrl --method fewshot loads it and runs to summary.json.
@@ -117,6 +121,41 @@ elseif(MODE STREQUAL "other_checkpoint")
     message(FATAL_ERROR "a resume with another --pretrained was not refused (exit ${rc}):\n${err}")
   endif()
   run_ok(${FEWSHOT} ${run_flags} --out "${WORK}/other")  # the same checkpoint still resumes
+elseif(MODE STREQUAL "pretrain_resume")
+  set(d "${WORK}/pretrain_resume")
+  file(REMOVE_RECURSE "${d}")
+  file(MAKE_DIRECTORY "${d}")
+  set(common --env point_mass --steps-per-task 300 --comparisons-per-task 40 --validation-comparisons 40
+      ${model_flags} --support 8 --query 8 --eval-every 2 --validation-batches 1)
+  run_ok(${PRETRAIN} ${common} --seed 5 --outer-steps 6 --out "${d}/whole.ckpt" --threads 2)
+  run_ok(${PRETRAIN} ${common} --seed 5 --outer-steps 6 --out "${d}/killed.ckpt" --threads 2 --checkpoint-every 2
+         --stop-at-step 3)
+  if(EXISTS "${d}/killed.ckpt" OR NOT EXISTS "${d}/killed.ckpt.resume")
+    message(FATAL_ERROR "a pretrain stopped at outer step 3 should leave only killed.ckpt.resume")
+  endif()
+  foreach(other "--seed;6;--outer-steps;6" "--seed;5;--outer-steps;7")
+    execute_process(COMMAND ${PRETRAIN} ${common} ${other} --out "${d}/killed.ckpt" RESULT_VARIABLE rc
+                    ERROR_VARIABLE err)
+    if(NOT rc EQUAL 2 OR NOT err MATCHES "other arguments")
+      message(FATAL_ERROR "a resume with other arguments (${other}) was not refused (exit ${rc}):\n${err}")
+    endif()
+  endforeach()
+  file(WRITE "${d}/.killed.ckpt.resume.tmp.Xy12Ab" "half a resume point")  # a kill mid-write
+  execute_process(COMMAND ${PRETRAIN} ${common} --seed 5 --outer-steps 6 --out "${d}/killed.ckpt" --threads 1
+                  --checkpoint-every 1 RESULT_VARIABLE rc ERROR_VARIABLE err)
+  if(NOT rc EQUAL 0 OR NOT err MATCHES "resuming at outer step 3")
+    message(FATAL_ERROR "the rerun did not resume (exit ${rc}):\n${err}")
+  endif()
+  foreach(f ckpt ckpt.json)
+    file(SHA256 "${d}/whole.${f}" ha)
+    file(SHA256 "${d}/killed.${f}" hb)
+    if(NOT ha STREQUAL hb)
+      message(FATAL_ERROR "the resumed pretrain's .${f} differs from the uninterrupted one's")
+    endif()
+  endforeach()
+  if(EXISTS "${d}/killed.ckpt.resume" OR EXISTS "${d}/.killed.ckpt.resume.tmp.Xy12Ab")
+    message(FATAL_ERROR "killed.ckpt.resume or a stale temporary is left after the run")
+  endif()
 elseif(MODE STREQUAL "family")
   set(fckpt "${WORK}/${ENV}.ckpt")
   set(frun "${WORK}/${ENV}-run")

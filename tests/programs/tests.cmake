@@ -12,6 +12,8 @@
 #   programs.fewshot_pbrl.resume      a run stopped mid-way and rerun ends as an uninterrupted one
 #   programs.fewshot_pbrl.resume_other_checkpoint  a stopped run rerun with another --pretrained
 #                                     checkpoint (another pretrain seed) is refused
+#   programs.pretrain.resume          pretrain stopped mid-way and rerun writes the bytes of an
+#                                     uninterrupted run; other arguments are refused
 #   programs.family.<env>             cheetah_velocity, panda_reach, panda_push: pretrain with tiny
 #                                     sizes writes a checkpoint that fewshot_pbrl --method fewshot
 #                                     loads and runs to summary.json (fixture of the checks below)
@@ -97,8 +99,10 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
     COMMAND ${CMAKE_COMMAND} ${_e2e_args} -DMODE=other_checkpoint -P ${_e2e})
   set_tests_properties(programs.fewshot_pbrl.resume programs.fewshot_pbrl.resume_other_checkpoint
                        PROPERTIES FIXTURES_REQUIRED metapref_tiny_ckpt)
+  add_test(NAME programs.pretrain.resume COMMAND ${CMAKE_COMMAND} ${_e2e_args} -DMODE=pretrain_resume -P ${_e2e})
+  set_tests_properties(programs.pretrain.resume PROPERTIES FIXTURES_REQUIRED metapref_tiny_ckpt)
   list(APPEND _tests programs.pretrain.tiny programs.fewshot_pbrl.summary programs.fewshot_pbrl.resume
-       programs.fewshot_pbrl.resume_other_checkpoint)
+       programs.fewshot_pbrl.resume_other_checkpoint programs.pretrain.resume)
   # Checks that need the checkpoint or the finished run.
   _metapref_bad(mismatched_checkpoint "--pretrained: .*other architecture: layer sizes" --method fewshot
                 --pretrained ${_pw}/e2e/tiny.ckpt)

@@ -184,12 +184,9 @@ struct MetaCheckpoint {
   nn::Adam<S> optimizer;           //!< the outer optimiser's state
 };
 
-/**
- * Writes a checkpoint atomically.
- * @throws IoError if the file cannot be written.
- */
+//! The bytes of a checkpoint file (what saveMetaCheckpoint() writes).
 template <class S>
-void saveMetaCheckpoint(const std::filesystem::path& path, const MetaCheckpoint<S>& c) {
+std::string encodeMetaCheckpoint(const MetaCheckpoint<S>& c) {
   BinaryWriter w;
   w.putArray(detail::metaCheckpointMagic, 8);
   w.put<std::uint32_t>(metaCheckpointVersion);
@@ -221,7 +218,16 @@ void saveMetaCheckpoint(const std::filesystem::path& path, const MetaCheckpoint<
   std::memcpy(bytes.data() + 12, &total, sizeof total);
   const std::uint32_t crc = detail::crc32(bytes.data(), bytes.size());
   bytes.append(reinterpret_cast<const char*>(&crc), sizeof crc);
-  writeFileAtomically(path, bytes);
+  return bytes;
+}
+
+/**
+ * Writes a checkpoint atomically.
+ * @throws IoError if the file cannot be written.
+ */
+template <class S>
+void saveMetaCheckpoint(const std::filesystem::path& path, const MetaCheckpoint<S>& c) {
+  writeFileAtomically(path, encodeMetaCheckpoint(c));
 }
 
 /**
@@ -230,14 +236,20 @@ void saveMetaCheckpoint(const std::filesystem::path& path, const MetaCheckpoint<
  *         format version, truncated, corrupted (checksum), inconsistent, or of another scalar type.
  */
 template <class S>
-MetaCheckpoint<S> loadMetaCheckpoint(const std::filesystem::path& path) {
-  const std::string bytes = readFile(path);
-  const std::string where = "metapref::loadMetaCheckpoint(`" + path.string() + "`)";
+MetaCheckpoint<S> loadMetaCheckpoint(const std::filesystem::path& path);
+
+/**
+ * Parses the bytes of a checkpoint file; `name` names them in messages (a file, or the file
+ * that embeds them).  The errors of loadMetaCheckpoint().
+ */
+template <class S>
+MetaCheckpoint<S> decodeMetaCheckpoint(std::string_view bytes, const std::string& name) {
+  const std::string where = "metapref::loadMetaCheckpoint(`" + name + "`)";
   constexpr std::size_t header = 8 + sizeof(std::uint32_t) + sizeof(std::uint64_t);
   if (bytes.size() < 8 || std::memcmp(bytes.data(), detail::metaCheckpointMagic, 8) != 0)
     detail::fail<FormatError>(where, "not a metapref meta-learning checkpoint (bad magic)", "\"MPMETACK\"",
                               bytes.size() < 8 ? std::string("a file of ") + std::to_string(bytes.size()) + " bytes"
-                                               : std::string("\"") + bytes.substr(0, 8) + "\"");
+                                               : std::string("\"") + std::string(bytes.substr(0, 8)) + "\"");
   if (bytes.size() < header)
     detail::fail<FormatError>(where, "file truncated (header)", std::to_string(header) + " bytes at least",
                               bytes.size());
@@ -254,7 +266,7 @@ MetaCheckpoint<S> loadMetaCheckpoint(const std::filesystem::path& path) {
   if (bytes.size() > total)
     detail::fail<FormatError>(where, "trailing bytes after the checkpoint", std::to_string(total) + " bytes",
                               bytes.size());
-  BinaryReader r(bytes, path.string());
+  BinaryReader r(bytes, name);
   r.verifyTrailingChecksum();
   (void)r.get<std::uint64_t>();  // magic
   (void)r.get<std::uint32_t>();  // version
@@ -300,6 +312,12 @@ MetaCheckpoint<S> loadMetaCheckpoint(const std::filesystem::path& path) {
   detail::loadAdamState(r, c.optimizer, c.theta.size() + c.rates.size());
   r.expectEnd();
   return c;
+}
+
+template <class S>
+MetaCheckpoint<S> loadMetaCheckpoint(const std::filesystem::path& path) {
+  const std::string bytes = readFile(path);
+  return decodeMetaCheckpoint<S>(bytes, path.string());
 }
 
 }  // namespace metapref

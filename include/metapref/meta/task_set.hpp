@@ -125,6 +125,14 @@ class MetaBatchSampler {
 
   const Options& options() const { return options_; }  //!< the options
   const TaskSet& tasks() const { return *tasks_; }    //!< the task set
+  //! The next task of a round-robin sampler (its only state besides the caller's stream).
+  std::size_t position() const { return next_; }
+  //! Continues a round-robin sampler at task `next` (< the number of tasks), for a resume.
+  void setPosition(std::size_t next) {
+    if (next >= tasks_->size())
+      detail::fail("metapref::MetaBatchSampler::setPosition()", "next", "< " + std::to_string(tasks_->size()), next);
+    next_ = next;
+  }
 
   //! Fills `out` (resized to T) with a fresh meta-batch, reusing its batches' storage.
   void sample(Rng& rng, std::vector<TaskBatch<S>>& out) {

@@ -18,8 +18,15 @@
  * struct Log {
  *   bool onOuterStep(const auto& trainer, std::int64_t step, double outerLoss);
  *   bool onValidation(const auto& trainer, std::int64_t step, const ValidationReport& report);
+ *   bool onResumePoint(const auto& trainer, const MetaTrainState<float>& state);
  * };
  * @endcode
+ *
+ * Resume: onResumePoint() gets, after every outer step (and the validation due at it), the
+ * state of the train() call (MetaTrainState: its random stream, the stream it started from,
+ * the best parameters so far and the report so far).  Saved with the trainer's checkpoint() of
+ * that moment, it lets resumeTraining() continue the call so that it ends bit-identically to
+ * the uninterrupted one.
  */
 #ifndef METAPREF_META_TRAINER_HPP
 #define METAPREF_META_TRAINER_HPP
@@ -28,6 +35,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <limits>
+#include <sstream>
 #include <span>
 #include <string>
 #include <vector>
@@ -35,6 +43,7 @@
 #include <Eigen/Core>
 
 #include "metapref/core/check.hpp"
+#include "metapref/core/file.hpp"
 #include "metapref/core/random.hpp"
 #include "metapref/meta/checkpoint.hpp"
 #include "metapref/meta/concepts.hpp"
@@ -64,6 +73,96 @@ struct MetaTrainReport {
   bool diverged = false;               //!< a non-finite outer loss or gradient stopped training
 };
 
+/**
+ * Where a MetaTrainer::train() call stands after an outer step: with the trainer's checkpoint()
+ * of the same moment, what MetaTrainer::resumeTraining() needs to continue it bit-identically.
+ * Written and read with save() / load() (inside a file that carries a checksum).
+ */
+template <class S>
+struct MetaTrainState {
+  using Vector = Eigen::Matrix<S, Eigen::Dynamic, 1>;
+  std::int64_t done = 0;                 //!< outer steps of this call taken
+  std::string startRng;                  //!< the stream when the call began (it drew the validation batches)
+  std::string rng;                       //!< the stream after `done` steps
+  std::uint64_t samplerPosition = 0;     //!< a round-robin training sampler's next task
+  double bestLoss = std::numeric_limits<double>::infinity();  //!< the best validation loss so far
+  Vector bestTheta, bestRho;             //!< its parameters and raw rates (empty: none yet)
+  MetaTrainReport report;                //!< the call's report so far
+
+  void save(BinaryWriter& w) const {
+    w.put<std::int64_t>(done);
+    w.putString(startRng);
+    w.putString(rng);
+    w.put<std::uint64_t>(samplerPosition);
+    w.put<double>(bestLoss);
+    for (const Vector* v : {&bestTheta, &bestRho}) {
+      w.put<std::int64_t>(v->size());
+      w.putArray(v->data(), static_cast<std::size_t>(v->size()));
+    }
+    w.put<std::int64_t>(report.steps);
+    w.put<double>(report.lastOuterLoss);
+    w.put<std::uint64_t>(report.validations.size());
+    for (const ValidationRecord& v : report.validations) {
+      w.put<std::int64_t>(v.step);
+      putReport(w, v.report);
+    }
+    w.put<std::int64_t>(report.bestStep);
+    putReport(w, report.best);
+    w.put<std::uint8_t>(report.stoppedByCallback ? 1 : 0);
+    w.put<std::uint8_t>(report.diverged ? 1 : 0);
+  }
+  //! @throws FormatError on a truncated or inconsistent state.
+  void load(BinaryReader& r) {
+    done = r.get<std::int64_t>();
+    startRng = r.getString();
+    rng = r.getString();
+    samplerPosition = r.get<std::uint64_t>();
+    bestLoss = r.get<double>();
+    for (Vector* v : {&bestTheta, &bestRho}) {
+      const auto n = r.get<std::int64_t>();
+      if (n < 0 || static_cast<std::uint64_t>(n) > r.remaining() / sizeof(S))
+        detail::fail<FormatError>(r.where(), "length of the best parameters", "<= " + std::to_string(r.remaining() / sizeof(S)), n);
+      v->resize(n);
+      r.getArray(v->data(), static_cast<std::size_t>(n));
+    }
+    report.steps = r.get<std::int64_t>();
+    report.lastOuterLoss = r.get<double>();
+    const auto nv = r.get<std::uint64_t>();
+    if (nv > r.remaining() / (sizeof(std::int64_t) + 4 * sizeof(double) + sizeof(std::int32_t)))
+      detail::fail<FormatError>(r.where(), "number of validation records", "what the file holds", nv);
+    report.validations.resize(static_cast<std::size_t>(nv));
+    for (ValidationRecord& v : report.validations) {
+      v.step = r.get<std::int64_t>();
+      v.report = getReport(r);
+    }
+    report.bestStep = r.get<std::int64_t>();
+    report.best = getReport(r);
+    report.stoppedByCallback = r.get<std::uint8_t>() != 0;
+    report.diverged = r.get<std::uint8_t>() != 0;
+    if (done < 0 || report.steps != done)
+      detail::fail<FormatError>(r.where(), "outer steps of the training state", "done = report steps >= 0",
+                                std::to_string(done) + " and " + std::to_string(report.steps));
+  }
+
+ private:
+  static void putReport(BinaryWriter& w, const ValidationReport& v) {
+    w.put<double>(v.outerLoss);
+    w.put<double>(v.preAdaptSupportAccuracy);
+    w.put<double>(v.postAdaptSupportAccuracy);
+    w.put<double>(v.postAdaptQueryAccuracy);
+    w.put<std::int32_t>(v.tasks);
+  }
+  static ValidationReport getReport(BinaryReader& r) {
+    ValidationReport v;
+    v.outerLoss = r.get<double>();
+    v.preAdaptSupportAccuracy = r.get<double>();
+    v.postAdaptSupportAccuracy = r.get<double>();
+    v.postAdaptQueryAccuracy = r.get<double>();
+    v.tasks = r.get<std::int32_t>();
+    return v;
+  }
+};
+
 namespace detail {
 template <class C, class T>
 bool callOuterStep(C& c, const T& trainer, std::int64_t step, double loss) {
@@ -84,6 +183,30 @@ bool callValidation(C& c, const T& trainer, std::int64_t step, const ValidationR
     return false;
   } else
     return false;
+}
+template <class C, class T, class St>
+inline constexpr bool hasResumePoint = requires(C& c, const T& t, const St& st) { c.onResumePoint(t, st); };
+template <class C, class T, class St>
+bool callResumePoint(C& c, const T& trainer, const St& state) {
+  if constexpr (requires { { c.onResumePoint(trainer, state) } -> std::convertible_to<bool>; })
+    return static_cast<bool>(c.onResumePoint(trainer, state));
+  else if constexpr (requires { c.onResumePoint(trainer, state); }) {
+    c.onResumePoint(trainer, state);
+    return false;
+  } else
+    return false;
+}
+inline std::string rngText(const Rng& rng) {
+  std::ostringstream os;
+  os << rng;
+  return os.str();
+}
+inline void rngFromText(std::string_view where, const std::string& text, Rng& rng) {
+  std::istringstream is(text);
+  Rng r;
+  is >> r;
+  if (!is) fail<FormatError>(where, "random stream of the training state", "a generator state", "unreadable text");
+  rng = r;
 }
 }  // namespace detail
 
@@ -239,9 +362,40 @@ class MetaTrainer {
    */
   template <class... Callbacks>
   MetaTrainReport train(const TaskSet& train, const TaskSet& validation, Rng& rng, Callbacks&&... callbacks) {
+    return trainFrom(nullptr, train, validation, rng, callbacks...);
+  }
+  /**
+   * Continues a train() call from `state` (handed to an onResumePoint() hook) on the same task
+   * sets and options, after the trainer's parameters, rates, optimiser and step count were
+   * restored to that moment (load() or the fields of its checkpoint()).  `rng` is set to the
+   * state's stream.  Ends bit-identically to the uninterrupted call.
+   * @throws InvalidArgument if the state does not fit (more steps done than options().outerSteps,
+   *         best parameters of another size); FormatError if its random streams are unreadable.
+   */
+  template <class... Callbacks>
+  MetaTrainReport resumeTraining(const MetaTrainState<Scalar>& state, const TaskSet& train, const TaskSet& validation,
+                                 Rng& rng, Callbacks&&... callbacks) {
+    constexpr std::string_view where = "metapref::MetaTrainer::resumeTraining()";
+    if (state.done < 0 || state.done > options_.outerSteps)
+      detail::fail(where, "outer steps done in the state", "0.." + std::to_string(options_.outerSteps), state.done);
+    if (state.bestTheta.size() != 0 && state.bestTheta.size() != model_.numParams())
+      detail::fail(where, "size of the state's best parameters", model_.numParams(), state.bestTheta.size());
+    const Eigen::Index rates = state.bestTheta.size() == 0 ? 0 : rho_.size();
+    if (state.bestRho.size() != rates) detail::fail(where, "size of the state's best rates", rates, state.bestRho.size());
+    return trainFrom(&state, train, validation, rng, callbacks...);
+  }
+
+ private:
+  template <class... Callbacks>
+  MetaTrainReport trainFrom(const MetaTrainState<Scalar>* resume, const TaskSet& train, const TaskSet& validation,
+                            Rng& rng, Callbacks&... callbacks) {
     requireParameters("train");
+    constexpr bool wantsState = (detail::hasResumePoint<Callbacks, MetaTrainer, MetaTrainState<Scalar>> || ...);
     MetaTrainReport report;
     MetaBatchSampler<Scalar> sampler(train, options_.batches);
+    if (resume) detail::rngFromText("metapref::MetaTrainer::resumeTraining()", resume->startRng, rng);
+    std::string startRng;
+    if constexpr (wantsState) startRng = detail::rngText(rng);
     std::vector<std::vector<Batch>> valid;
     if (!validation.empty()) {
       MetaBatchSampler<Scalar> vs(validation, validationSamplerOptions(validation));
@@ -265,9 +419,21 @@ class MetaTrainer {
       ((stop = detail::callValidation(callbacks, *this, steps_, v) || stop), ...);
       return stop;
     };
-    bool stop = validateNow();
+    bool stop = false;
+    std::int64_t first = 0;
+    if (resume) {
+      detail::rngFromText("metapref::MetaTrainer::resumeTraining()", resume->rng, rng);
+      if (options_.batches.roundRobin) sampler.setPosition(static_cast<std::size_t>(resume->samplerPosition));
+      bestLoss = resume->bestLoss;
+      bestTheta = resume->bestTheta;
+      bestRho = resume->bestRho;
+      report = resume->report;
+      first = resume->done;
+    } else {
+      stop = validateNow();
+    }
     std::vector<Batch> batch;
-    for (std::int64_t s = 0; s < options_.outerSteps && !stop; ++s) {
+    for (std::int64_t s = first; s < options_.outerSteps && !stop; ++s) {
       sampler.sample(rng, batch);
       const double loss = step(batch);
       report.lastOuterLoss = loss;
@@ -283,6 +449,24 @@ class MetaTrainer {
         stop = validateNow();
         if (stop) report.stoppedByCallback = true;
       }
+      if constexpr (wantsState) {
+        // The state only where the hooks want it (it copies the best parameters).
+        MetaTrainState<Scalar> st;
+        st.done = s + 1;
+        st.startRng = startRng;
+        st.rng = detail::rngText(rng);
+        st.samplerPosition = sampler.position();
+        st.bestLoss = bestLoss;
+        st.bestTheta = bestTheta;
+        st.bestRho = bestRho;
+        st.report = report;
+        bool hookStop = false;
+        ((hookStop = detail::callResumePoint(callbacks, *this, st) || hookStop), ...);
+        if (hookStop) {
+          stop = true;
+          report.stoppedByCallback = true;
+        }
+      }
     }
     if (options_.keepBest && report.bestStep >= 0) {
       theta_ = bestTheta;
@@ -290,6 +474,8 @@ class MetaTrainer {
     }
     return report;
   }
+
+ public:
 
   // ---- checkpoints ----
 
@@ -318,8 +504,11 @@ class MetaTrainer {
    * @throws FormatError (truncated, corrupted, other version, other architecture), IoError.
    */
   void load(const std::filesystem::path& path) {
-    MetaCheckpoint<Scalar> c = loadMetaCheckpoint<Scalar>(path);
-    checkCompatible("metapref::MetaTrainer::load(`" + path.string() + "`)", c);
+    restore(loadMetaCheckpoint<Scalar>(path), "metapref::MetaTrainer::load(`" + path.string() + "`)");
+  }
+  //! As load(), from a checkpoint in memory (`where` names it in messages).
+  void restore(MetaCheckpoint<Scalar> c, std::string_view where = "metapref::MetaTrainer::restore()") {
+    checkCompatible(where, c);
     theta_ = std::move(c.theta);
     rho_ = std::move(c.rates);
     adam_ = std::move(c.optimizer);
