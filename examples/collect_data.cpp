@@ -7,6 +7,7 @@
  *                [--mix UNIFORM,SCRIPTED,CROSS] [--noise SIGMA] [--sac-warmup N]
  *                [--sac-hidden H1,...] [--sac-batch-size B] [--episode-steps N]
  *                [--discount GAMMA] [--teacher oracle|mistake|noisy|skip|myopic|equal] [--threads N]
+ *                [--npy] [--version]
  *
  * The data of every task of the family (training, validation, evaluation): behaviour-policy
  * rollouts (--data behaviour, weighed by --mix) or the replay data of one SAC agent per task on
@@ -17,10 +18,13 @@
  *
  * Writes DIR/dataset.mpds (TransitionDataset), DIR/comparisons.mpcmp (ComparisonSet, indexing
  * the dataset) and DIR/manifest.json (env, tasks with their roles, counts, options, checksum),
- * then prints one line per file.  Bad arguments print one line and exit with code 2; run-time
+ * then prints one line per file; with --npy also DIR/npy/NAME.npy, the same data and comparisons
+ * as NumPy arrays (data/npy.hpp: exportNpy).  `pretrain --data DIR` trains on such a folder.
+ * Progress: one line per collected task on stderr.  Bad arguments print one line and exit with code 2; run-time
  * failures (I/O) exit with code 1.
  */
 #include <algorithm>
+#include <chrono>
 #include <cstdint>
 #include <exception>
 #include <filesystem>
@@ -33,10 +37,12 @@
 #include <nlohmann/json.hpp>
 
 #include <metapref/data.hpp>
+#include <metapref/data/npy.hpp>
 #include <metapref/data/sac_data.hpp>
 #include <metapref/env.hpp>
 #include <metapref/teacher.hpp>
 
+#include "collect_progress.hpp"
 #include "program_support.hpp"
 
 namespace {
@@ -60,6 +66,8 @@ struct Args {
   double discount = 0.99;
   std::string teacher = "scripted";
   int threads = 1;
+  bool npy = false;
+  TeacherKnobs knobs;  // --teacher-beta, ... (B-Pref presets only)
 };
 
 void applyFamilyDefaults(Args& a, const CLI::App& app, const metapref::FamilyDefaults& d) {
@@ -92,12 +100,14 @@ std::vector<metapref::Comparison> label(const metapref::TransitionDataset& ds, s
 
 int run(const Args& a) {
   using namespace metapref;
+  const auto start = std::chrono::steady_clock::now();
   const EnvironmentRegistry registry = EnvironmentRegistry::builtin();
   const AnyEnvironment env = registry.make(a.env, {.maxEpisodeSteps = a.episodeSteps});
   const bool sac = a.data == "sac";
   const TaskFamily family = registry.family(a.env);
   const std::vector<Task> tasks = family.all();
 
+  const NoisyTeacherOptions teacherOptions = a.knobs.options(a.teacher, a.teacher != "scripted");
   CollectOptions co;
   co.stepsPerTask = a.stepsPerTask;
   co.uniformWeight = a.mix[0];
@@ -121,15 +131,42 @@ int run(const Args& a) {
   cmp.segmentLength = a.segmentLength;
   cmp.validate();
 
+  if (a.segmentLength > env.maxEpisodeSteps())
+    throw BadArgument("--segment-length: expected <= the episode length " + std::to_string(env.maxEpisodeSteps()) +
+                      " (segments lie within one episode), got " + std::to_string(a.segmentLength));
+  if (a.segmentLength > a.stepsPerTask)
+    throw BadArgument("--segment-length: expected <= --steps-per-task = " + std::to_string(a.stepsPerTask) +
+                      ", got " + std::to_string(a.segmentLength));
+  // Memory, before allocating (lower bounds): the data in double, the comparisons' segments.
+  const auto obs = static_cast<double>(env.observationDim()), act = static_cast<double>(env.actionDim());
+  const auto taskCount = static_cast<double>(tasks.size());
+  checkMemory("--steps-per-task", "the data of " + std::to_string(tasks.size()) + " tasks x " +
+                                      std::to_string(a.stepsPerTask) + " steps",
+              taskCount * static_cast<double>(a.stepsPerTask) * (2.0 * obs + act + 1.0) * sizeof(double));
+  checkMemory("--comparisons-per-task", "the comparisons of " + std::to_string(tasks.size()) + " tasks",
+              taskCount * static_cast<double>(a.comparisonsPerTask) * 2.0 * static_cast<double>(a.segmentLength) *
+                  (obs + act) * sizeof(double));
+  if (sac) {
+    std::vector<Eigen::Index> sizes{env.observationDim() + env.actionDim()};
+    sizes.insert(sizes.end(), a.sacHidden.begin(), a.sacHidden.end());
+    sizes.push_back(1);
+    checkMemory("--sac-hidden", "SAC's networks " + listText(sizes), 3.0 * 5.0 * mlpParameters(sizes) * sizeof(float));
+  }
+  // The output folder must be writable before the work, not after.
+  checkWritableFolder("--out", a.out);
+
   Rng rng(a.seed);
-  const TransitionDataset ds = sac ? collectSacDataset(env, tasks, so, rng) : collectDataset(env, tasks, co, rng);
+  std::cerr << "collect_data: env " << a.env << ", " << tasks.size() << " tasks, " << a.stepsPerTask
+            << " transitions per task" << (sac ? " as SAC replay data" : " from behaviour policies") << ", seed "
+            << a.seed << "\n";
+  const TransitionDataset ds = collectWithProgress("collect_data", env, tasks, sac, co, so, rng, start);
 
   std::vector<std::vector<Comparison>> comparisons;
   if (a.teacher == "scripted") {
     ScriptedTeacher t({.discount = a.discount});
     comparisons = makeAllComparisons(ds, cmp, t, rng);
   } else {
-    NoisyTeacher t(NoisyTeacherOptions::preset(a.teacher));
+    NoisyTeacher t(teacherOptions);
     comparisons.resize(ds.taskCount());
     for (std::size_t k = 0; k < ds.taskCount(); ++k) {
       // B-Pref's margin: mean episode return of this task's data, scaled to a segment.
@@ -141,7 +178,6 @@ int run(const Args& a) {
   }
   const ComparisonSet set = ComparisonSet::fromComparisons(ds, comparisons, a.segmentLength);
 
-  std::filesystem::create_directories(a.out);
   const auto dataPath = a.out / "dataset.mpds";
   const auto cmpPath = a.out / "comparisons.mpcmp";
   const auto manifestPath = a.out / "manifest.json";
@@ -170,6 +206,12 @@ int run(const Args& a) {
                       {"segment_length", a.segmentLength},
                       {"teacher", a.teacher},
                       {"discount", a.teacher == "scripted" ? a.discount : 1.0}};
+  if (a.teacher != "scripted")
+    m["comparisons"]["teacher_options"] = {{"beta", teacherOptions.beta},
+                                           {"gamma", teacherOptions.gamma},
+                                           {"eps_mistake", teacherOptions.epsMistake},
+                                           {"eps_skip", teacherOptions.epsSkip},
+                                           {"eps_equal", teacherOptions.epsEqual}};
   nlohmann::json list = nlohmann::json::array();
   for (std::size_t k = 0; k < tasks.size(); ++k) {
     const TaskData& d = ds.taskData(k);
@@ -189,6 +231,14 @@ int run(const Args& a) {
                     {"decided", decided}});
   }
   m["tasks"] = list;
+  std::vector<std::string> npyFiles;
+  if (a.npy) {
+    npyFiles = npy::exportNpy(ds, set, a.out / "npy");
+    m["npy"] = {{"folder", "npy"},
+                {"format", "NumPy .npy 1.0 (numpy.load); segments start at rows `first` and `second`"},
+                {"segment_length", a.segmentLength},
+                {"files", npyFiles}};
+  }
   writeFileAtomically(manifestPath, m.dump(2) + "\n");
 
   std::cout << "collect_data: env " << a.env << ", " << tasks.size() << " tasks ("
@@ -198,6 +248,8 @@ int run(const Args& a) {
   std::cout << "wrote " << cmpPath.string() << ": " << set.size() << " comparisons of "
             << a.segmentLength << " steps by the " << a.teacher << " teacher ("
             << humanBytes(std::filesystem::file_size(cmpPath)) << ")\n";
+  if (a.npy)
+    std::cout << "wrote " << (a.out / "npy").string() << ": " << npyFiles.size() << " NumPy arrays\n";
   std::cout << "wrote " << manifestPath.string() << "\n";
   return 0;
 }
@@ -212,7 +264,7 @@ int main(int argc, char** argv) {
   teachers.insert(teachers.begin(), "scripted");
   app.add_option("--env", a.env, "environment")->required()->check(CLI::IsMember(envs));
   app.add_option("--out", a.out, "output folder (created)")->required();
-  app.add_option("--seed", a.seed, "random seed")->capture_default_str();
+  app.add_option("--seed", a.seed, "random seed")->capture_default_str()->check(anyOf<std::uint64_t>());
   using metapref::FamilyDefaults;
   app.add_option("--data", a.data,
                  "behaviour (policy rollouts, --mix) or sac (SAC replay per task); " +
@@ -222,42 +274,45 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"behaviour", "sac"}));
   app.add_option("--steps-per-task", a.stepsPerTask,
                  "transitions per task; " + perFamily([](const FamilyDefaults& d) { return numText(double(d.stepsPerTask)); }))
-      ->check(CLI::Range(std::int64_t{1}, std::int64_t{1} << 32));
+      ->check(inRange(std::int64_t{1}, std::int64_t{1} << 32));
   app.add_option("--comparisons-per-task", a.comparisonsPerTask,
                  "labelled pairs per task; " +
                      perFamily([](const FamilyDefaults& d) { return numText(double(d.comparisonsPerTask)); }))
-      ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 32));
+      ->check(inRange(std::int64_t{0}, std::int64_t{1} << 32));
   app.add_option("--segment-length", a.segmentLength,
                  "steps per segment; " + perFamily([](const FamilyDefaults& d) { return numText(d.segmentLength); }))
-      ->check(CLI::Range(1, 100000));
-  app.add_option("--mix", a.mix,
+      ->check(inRange(1, 100000));
+  listOption(app, "--mix", a.mix,
                  "behaviour weights uniform,scripted,cross-task; " + perFamily([](const FamilyDefaults& d) {
                    return numText(d.uniformWeight) + "," + numText(d.scriptedWeight) + "," + numText(d.crossTaskWeight);
-                 }))
-      ->delimiter(',')->expected(3)->check(CLI::Range(0.0, 1e6));
+                 }), 0.0, 1e6, 3, 3);
   app.add_option("--noise", a.noise,
                  "Gaussian action noise of scripted/cross-task episodes; " +
                      perFamily([](const FamilyDefaults& d) { return numText(d.actionNoise); }))
-      ->check(CLI::Range(0.0, 1e6));
+      ->check(inRange(0.0, 1e6));
   app.add_option("--sac-warmup", a.sacWarmup,
                  "--data sac: random steps before each agent learns; " +
                      perFamily([](const FamilyDefaults& d) { return numText(double(d.sacWarmupSteps)); }))
-      ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 32));
-  app.add_option("--sac-hidden", a.sacHidden,
-                 "--data sac: the agents' hidden widths; " + perFamily([](const FamilyDefaults& d) { return listText(d.sacHidden, ','); }))
-      ->delimiter(',')->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
+      ->check(inRange(std::int64_t{0}, std::int64_t{1} << 32));
+  listOption(app, "--sac-hidden", a.sacHidden,
+                 "--data sac: the agents' hidden widths; " + perFamily([](const FamilyDefaults& d) { return listText(d.sacHidden, ','); }), Eigen::Index{1}, Eigen::Index{1} << 16);
   app.add_option("--sac-batch-size", a.sacBatchSize, "--data sac: the agents' batch size")
-      ->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 24));
+      ->capture_default_str()->check(inRange(Eigen::Index{1}, Eigen::Index{1} << 24));
   app.add_option("--episode-steps", a.episodeSteps, "episode time limit (0: the env's own)")
-      ->capture_default_str()->check(CLI::Range(0, 1 << 30));
+      ->capture_default_str()->check(inRange(0, 1 << 30));
   app.add_option("--discount", a.discount, "scripted teacher's discount (1 = B-Pref)")
-      ->capture_default_str()->check(CLI::Range(0.0, 1.0));
+      ->capture_default_str()->check(inRange(0.0, 1.0));
   app.add_option("--teacher", a.teacher, "scripted (the authors' oracle) or a B-Pref preset")
       ->capture_default_str()->check(CLI::IsMember(teachers));
+  a.knobs.add(app);
+  app.add_flag("--npy", a.npy, "also write the data and comparisons as NumPy arrays (DIR/npy/*.npy, numpy.load)");
   app.add_option("--threads", a.threads, "tasks collected in parallel")
-      ->capture_default_str()->check(CLI::Range(1, 256));
+      ->capture_default_str()->check(inRange(1, 256));
   return program::parseAndRun(
       "collect_data", app, argc, argv,
-      [&] { applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env)); },
+      [&] {
+        applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env));
+        a.knobs.collect(app);
+      },
       [&] { return run(a); });
 }

@@ -121,6 +121,7 @@ struct Args {
   Eigen::Index batchSize = 512;
   std::vector<Eigen::Index> rewardHidden{256, 256, 256};
   int ensemble = 3;
+  double labelSmoothing = 0.0;
   double rewardScale = 0.0;  // (family)
   double rewardShift = 0.0;  // (family)
   std::string rewardMode = "on-batch";
@@ -128,6 +129,7 @@ struct Args {
   std::string host = "127.0.0.1";  // --teacher web
   int port = 8080;
   std::string token;
+  TeacherKnobs knobs;  // --teacher-beta, ... (B-Pref presets only)
 };
 
 //! Fills the (family) fields that were not given on the command line.
@@ -177,7 +179,7 @@ class ProgramTeacher {
     } else if (name == "oracle")
       t_ = metapref::ScriptedTeacher({.discount = 0.99});
     else
-      t_ = metapref::NoisyTeacher(metapref::NoisyTeacherOptions::preset(name));
+      t_ = metapref::NoisyTeacher(a.knobs.options(name, true));
   }
   metapref::FeedbackSession labelSession(std::span<const metapref::Comparison> q, metapref::Rng& rng) {
     return std::visit([&](auto& t) { return t.labelSession(q, rng); }, t_);
@@ -304,6 +306,7 @@ nlohmann::json runArguments(const Args& a, const metapref::Task& goal, std::opti
   j["first_session"] = a.firstSession;
   j["pre_explore"] = a.preExplore;
   j["teacher"] = a.teacher;
+  if (!a.knobs.given.empty()) j["teacher_options"] = a.knobs.text();  // absent: the preset's (older runs resume)
   j["sampler"] = a.sampler;
   j["uniform_queries"] = a.uniformQueries;
   j["seed"] = a.seed;
@@ -316,6 +319,7 @@ nlohmann::json runArguments(const Args& a, const metapref::Task& goal, std::opti
   j["batch_size"] = a.batchSize;
   j["reward_hidden"] = a.rewardHidden;
   j["ensemble"] = a.ensemble;
+  if (a.labelSmoothing != 0.0) j["label_smoothing"] = a.labelSmoothing;  // absent: 0 (older runs resume)
   j["reward_scale"] = a.rewardScale;
   j["reward_shift"] = a.rewardShift;
   j["reward_mode"] = a.rewardMode;
@@ -382,13 +386,18 @@ struct Reporter {
   }
 };
 
-template <class Updater>
-metapref::RunSummary runTrainer(const Args& a, metapref::AnyEnvironment env, std::optional<Updater> updater) {
-  using namespace metapref;
-  rl::Sac<float>::Options sac;
+//! The SAC agent's options from the flags.
+metapref::rl::Sac<float>::Options sacOptions(const Args& a) {
+  metapref::rl::Sac<float>::Options sac;
   sac.hidden = a.sacHidden;
   sac.batchSize = a.batchSize;
   sac.threads = a.threads;
+  return sac;
+}
+
+//! The trainer's options from the flags (validated in run() before any file is written).
+metapref::PreferenceRLOptions trainerOptions(const Args& a) {
+  using namespace metapref;
   PreferenceRLOptions o;
   o.totalSteps = a.steps;
   o.warmupSteps = a.warmup;
@@ -407,6 +416,14 @@ metapref::RunSummary runTrainer(const Args& a, metapref::AnyEnvironment env, std
   o.rewardMode = a.rewardMode == "relabel" ? rl::RewardMode::Relabel : rl::RewardMode::OnBatch;
   o.bufferCapacity = std::max<std::int64_t>(a.steps, 1);
   o.seed = a.seed;
+  return o;
+}
+
+template <class Updater>
+metapref::RunSummary runTrainer(const Args& a, metapref::AnyEnvironment env, std::optional<Updater> updater) {
+  using namespace metapref;
+  const rl::Sac<float>::Options sac = sacOptions(a);
+  const PreferenceRLOptions o = trainerOptions(a);
   query::QuerySchedule<ProgramSampler> schedule(ProgramSampler(a.sampler), {.uniformQueries = a.uniformQueries});
   ProgramTeacher teacher(a, env);  // a copy of a WebTeacher is a handle to the same server
   PreferenceRL<AnyEnvironment, Updater, ProgramSampler, ProgramTeacher> trainer(
@@ -425,6 +442,7 @@ int run(Args a) {
   // 1. Every argument, before any work.
   if ((a.teacher == "web" || a.teacher == "terminal") && a.method == "sac")
     throw BadArgument("--teacher " + a.teacher + ": --method sac asks no queries");
+  a.knobs.options(a.teacher, a.teacher != "oracle" && a.teacher != "web" && a.teacher != "terminal");
   const TaskFamily family = makeTaskFamily(a.env);
   AnyEnvironment env = makeEnv(a);
   const Task goal = a.goal.empty() ? family.evaluation : Task(a.goal);
@@ -437,11 +455,52 @@ int run(Args a) {
   if (a.firstSession >= a.steps)
     throw BadArgument("--first-session: expected < --steps = " + std::to_string(a.steps) + ", got " +
                       std::to_string(a.firstSession));
-
+  // A query segment lies within one episode, and the first session needs one episode's steps.
+  const std::int64_t episode = env.maxEpisodeSteps();
+  if (usesModel && a.segmentLength > episode)
+    throw BadArgument("--segment-length: expected <= the episode length " + std::to_string(episode) + " (" + a.env +
+                      (a.episodeSteps > 0 ? ", --episode-steps" : "") + "), got " + std::to_string(a.segmentLength));
+  const PreferenceRLOptions options = trainerOptions(a);
+  if (usesModel && options.firstSession() < a.segmentLength)
+    throw BadArgument("--segment-length: expected <= the steps before the first session " +
+                      std::to_string(options.firstSession()) + " (--warmup, --pre-explore, --first-session), got " +
+                      std::to_string(a.segmentLength));
+  options.validate();
+  sacOptions(a).validate();
+#ifdef METAPREF_HAS_WEB_TEACHER
+  if (a.teacher == "web") {
+    WebTeacherOptions w;
+    w.host = a.host;
+    w.port = a.port;
+    w.token = a.token;
+    try {
+      w.validate();
+    } catch (const InvalidArgument& e) {
+      const std::string m = e.what();
+      throw BadArgument((m.find("token") != std::string::npos  ? "--token: "
+                         : m.find("host") != std::string::npos ? "--host: "
+                                                               : "--port: ") + m);
+    }
+  }
+#endif
+  // Memory, before allocating: the replay buffer (s, a, r, s' and flags per step, floats) and
+  // the reward ensemble with its Adam moments (3 copies of the parameters).
+  const auto obs = static_cast<double>(env.observationDim()), act = static_cast<double>(env.actionDim());
+  checkMemory("--steps", "a replay buffer of " + std::to_string(a.steps) + " steps",
+              static_cast<double>(a.steps) * (2.0 * obs + act + 2.0) * sizeof(float));
   std::vector<Eigen::Index> sizes{env.observationDim() + env.actionDim()};
   sizes.insert(sizes.end(), a.rewardHidden.begin(), a.rewardHidden.end());
   sizes.push_back(1);
-  Model model(Model::Network(sizes), a.ensemble);
+  if (usesModel)
+    checkMemory("--reward-hidden", "a reward model of " + std::to_string(a.ensemble) + " x " + listText(sizes),
+                3.0 * static_cast<double>(a.ensemble) * mlpParameters(sizes) * sizeof(float));
+  std::vector<Eigen::Index> sacSizes{env.observationDim() + env.actionDim()};
+  sacSizes.insert(sacSizes.end(), a.sacHidden.begin(), a.sacHidden.end());
+  sacSizes.push_back(1);
+  checkMemory("--sac-hidden", "SAC's networks " + listText(sacSizes),
+              3.0 * 5.0 * mlpParameters(sacSizes) * sizeof(float));  // actor, 2 critics, 2 targets
+
+  Model model(Model::Network(sizes), a.ensemble, BradleyTerry({.labelSmoothing = a.labelSmoothing}));
 
   std::optional<std::uint32_t> crc;
   std::optional<FewShot> fewshot;
@@ -478,13 +537,19 @@ int run(Args a) {
                           std::to_string(width) + " (observation + action)");
       checkArchitecture("--pretrained `" + a.pretrained.string() + "`", ModelArchitecture::of(model), c.architecture);
       if (a.method == "fewshot") {
-        fewshot.emplace(FewShot::fromCheckpoint(model, a.pretrained, PerTensorLr{}, {.threads = a.threads}));
+        fewshot.emplace(FewShot::fromCheckpoint(model, a.pretrained, PerTensorLr({.positive = c.positiveRates}),
+                                                {.threads = a.threads}));
       } else {
         continual.emplace(model, c.theta, Continual::Options{.threads = a.threads});
       }
     } catch (const FormatError& e) {
-      throw BadArgument(std::string("--pretrained: ") + e.what() +
-                        " (pass the --reward-hidden and --ensemble the checkpoint was trained with)");
+      // Only a model of another shape can be fixed by other flags; a damaged file cannot.
+      const std::string m = e.what();
+      throw BadArgument("--pretrained: " + m +
+                        (m.find("other architecture: layer sizes") != std::string::npos ||
+                                 m.find("other architecture: ensemble size") != std::string::npos
+                             ? " (pass the --reward-hidden and --ensemble the checkpoint was trained with)"
+                             : ""));
     } catch (const IoError& e) {
       throw BadArgument(std::string("--pretrained: ") + e.what());
     }
@@ -496,7 +561,7 @@ int run(Args a) {
   const bool resuming = checkRunFolder(a.out, args);
 
   // 2. The run.
-  fs::create_directories(a.out);
+  checkWritableFolder("--out", a.out);
   if (!resuming) {
     nlohmann::json rj;
     rj["program"] = "fewshot_pbrl";
@@ -563,13 +628,12 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::IsMember({"fewshot", "pebble", "init", "sac"}));
   app.add_option("--pretrained", a.pretrained, "meta-learned checkpoint from pretrain (required by fewshot and init)");
   app.add_option("--out", a.out, "run folder (created; rerun to resume)")->required();
-  app.add_option("--goal", a.goal,
+  listOption(app, "--goal", a.goal,
                  "task parameters A[,B[,C]] (default: the family's evaluation task, e.g. -0.75,0.8 for point_mass, "
                  "1.5 for cheetah_velocity); point mass goals in [-1,1]^2, barrier gx in [-1,1] and gy in (0,1], "
                  "reacher theta in [0,2pi] and rho with 0.2 rho in [0.05,0.2], cheetah_velocity v* in [0.25,2.75], "
                  "panda_reach (gx,gy,gz) in [0.1,1]x[-0.4,0.4]x[0.12,1], panda_push (gx,gy) in "
-                 "[0.25,0.65]x[-0.35,0.35]")
-      ->delimiter(',')->expected(1, 3)->allow_extra_args(false);
+                 "[0.25,0.65]x[-0.35,0.35]", -1e6, 1e6, 1, 3);
   app.add_option("--queries", a.queries,
                  "total feedback budget (skipped queries count); " +
                      perFamily([](const FamilyDefaults& d) { return numText(double(d.queries)); }))
@@ -598,18 +662,19 @@ int main(int argc, char** argv) {
   app.add_option("--teacher", a.teacher,
                  "oracle (scripted, 0.99-discounted) or a B-Pref preset: mistake, noisy, skip, myopic, equal")
       ->capture_default_str()->check(CLI::IsMember(teachers));
+  a.knobs.add(app);
   app.add_option("--host", a.host, "--teacher web: address to serve the page on")->capture_default_str();
   app.add_option("--port", a.port, "--teacher web: port (0: any free one, printed)")->capture_default_str()
-      ->check(CLI::Range(0, 65535));
+      ->check(inRange(0, 65535));
   app.add_option("--token", a.token, "--teacher web: access token required by the page's API (beyond loopback)");
   app.add_option("--sampler", a.sampler, "query sampler after the uniform first session: disagreement, uniform, "
                                          "entropy or kcenter")
       ->capture_default_str()->check(CLI::IsMember({"disagreement", "uniform", "entropy", "kcenter"}));
   app.add_option("--uniform-queries", a.uniformQueries, "sessions stay uniform while fewer queries were asked")
       ->capture_default_str()->check(atLeast(0));
-  app.add_option("--seed", a.seed, "random seed")->capture_default_str();
+  app.add_option("--seed", a.seed, "random seed")->capture_default_str()->check(anyOf<std::uint64_t>());
   app.add_option("--threads", a.threads, "worker threads (results do not depend on it)")
-      ->capture_default_str()->check(CLI::Range(1, 256));
+      ->capture_default_str()->check(inRange(1, 256));
   app.add_option("--eval-every", a.evalEvery,
                  "steps between evaluations; " +
                      perFamily([](const FamilyDefaults& d) { return std::to_string(d.evalEvery); }))
@@ -617,36 +682,39 @@ int main(int argc, char** argv) {
   app.add_option("--eval-episodes", a.evalEpisodes,
                  "deterministic episodes per evaluation; " +
                      perFamily([](const FamilyDefaults& d) { return std::to_string(d.evalEpisodes); }))
-      ->check(CLI::Range(1, 100000));
+      ->check(inRange(1, 100000));
   app.add_option("--checkpoint-every", a.checkpointEvery, "steps between checkpoints (0: after sessions only)")
       ->capture_default_str()->check(atLeast(0));
   app.add_option("--segment-length", a.segmentLength,
                  "steps per query segment; " +
                      perFamily([](const FamilyDefaults& d) { return std::to_string(d.segmentLength); }))
-      ->check(CLI::Range(1, 100000));
+      ->check(inRange(1, 100000));
   app.add_option("--episode-steps", a.episodeSteps, "episode time limit (0: the env's own: " + episodeLengths() + ")")
-      ->capture_default_str()->check(CLI::Range(0, 1 << 30));
-  app.add_option("--sac-hidden", a.sacHidden,
-                 "SAC actor and critic hidden widths; " + perFamily([](const FamilyDefaults& d) { return listText(d.sacHidden, ','); }))
-      ->delimiter(',')->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
+      ->capture_default_str()->check(inRange(0, 1 << 30));
+  listOption(app, "--sac-hidden", a.sacHidden,
+                 "SAC actor and critic hidden widths; " + perFamily([](const FamilyDefaults& d) { return listText(d.sacHidden, ','); }), Eigen::Index{1}, Eigen::Index{1} << 16);
   app.add_option("--batch-size", a.batchSize, "SAC batch size")
-      ->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 24));
-  app.add_option("--reward-hidden", a.rewardHidden, "reward network hidden widths (must match --pretrained)")
-      ->delimiter(',')->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
+      ->capture_default_str()->check(inRange(Eigen::Index{1}, Eigen::Index{1} << 24));
+  listOption(app, "--reward-hidden", a.rewardHidden, "reward network hidden widths (must match --pretrained)", Eigen::Index{1}, Eigen::Index{1} << 16);
   app.add_option("--ensemble", a.ensemble, "reward ensemble members E (must match --pretrained)")
-      ->capture_default_str()->check(CLI::Range(1, 64));
+      ->capture_default_str()->check(inRange(1, 64));
+  app.add_option("--label-smoothing", a.labelSmoothing, "Bradley-Terry label smoothing m: targets (1 - 2m) y + m")
+      ->capture_default_str()->check(inRange(0.0, 0.499999));
   app.add_option("--reward-scale", a.rewardScale,
                  "learned reward = scale * mean_e r_e + shift; " +
                      perFamily([](const FamilyDefaults& d) { return numText(d.rewardScale); }))
-      ->check(CLI::Range(-1e6, 1e6));
+      ->check(inRange(-1e6, 1e6));
   app.add_option("--reward-shift", a.rewardShift,
                  "(see --reward-scale); " + perFamily([](const FamilyDefaults& d) { return numText(d.rewardShift); }))
-      ->check(CLI::Range(-1e6, 1e6));
+      ->check(inRange(-1e6, 1e6));
   app.add_option("--reward-mode", a.rewardMode, "on-batch (the authors') or relabel (B-Pref's)")
       ->capture_default_str()->check(CLI::IsMember({"on-batch", "relabel"}));
   app.add_option("--stop-at-step", a.stopAtStep, "")->group("");  // hidden: stop as if killed (tests)
   return program::parseAndRun(
       "fewshot_pbrl", app, argc, argv,
-      [&] { applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env)); },
+      [&] {
+        applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env));
+        a.knobs.collect(app);
+      },
       [&] { return run(a); });
 }

@@ -51,6 +51,7 @@
 #include <exception>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <mutex>
 #include <sstream>
 #include <string>
@@ -65,6 +66,7 @@
 #include <metapref/meta.hpp>
 #include <metapref/teacher.hpp>
 
+#include "collect_progress.hpp"
 #include "program_support.hpp"
 
 namespace {
@@ -96,6 +98,8 @@ struct Args {
   int ensemble = 3;
   int innerSteps = 2;
   double innerLr = 1e-3;
+  bool positiveRates = false;  // a = exp(rho): the inner rates stay positive
+  double labelSmoothing = 0.0;
   double outerLr = 1e-4;
   int tasksPerBatch = 4;
   int support = 0;            // (family)
@@ -103,11 +107,15 @@ struct Args {
   int evalEvery = 0;          // (family)
   int validationBatches = 0;  // (family)
   int threads = 1;
+  std::vector<std::string> dataFlagsGiven;  // flags of the data generation given on the command line
 };
 
 //! Fills the (family) fields that were not given on the command line.
 void applyFamilyDefaults(Args& a, const CLI::App& app, const metapref::FamilyDefaults& d) {
   auto unset = [&](const char* flag) { return app.count(flag) == 0; };
+  for (const char* f : {"--steps-per-task", "--comparisons-per-task", "--validation-comparisons", "--segment-length",
+                        "--mix", "--noise", "--sac-warmup", "--sac-hidden", "--sac-batch-size", "--episode-steps"})
+    if (!unset(f)) a.dataFlagsGiven.emplace_back(f);
   if (unset("--data")) a.data = d.data == metapref::OfflineData::SacReplay ? "sac" : "behaviour";
   if (unset("--steps-per-task")) a.stepsPerTask = d.stepsPerTask;
   if (unset("--comparisons-per-task")) a.comparisonsPerTask = d.comparisonsPerTask;
@@ -164,40 +172,7 @@ struct Progress {
   }
 };
 
-//! SAC replay data per task (as collectSacDataset, which it matches exactly), one line per task.
-metapref::TransitionDataset sacData(const metapref::AnyEnvironment& env, const std::vector<metapref::Task>& tasks,
-                                    const metapref::SacDataOptions& o, metapref::Rng& rng,
-                                    std::chrono::steady_clock::time_point start) {
-  using namespace metapref;
-  std::vector<std::uint64_t> seeds(tasks.size());
-  for (auto& s : seeds) s = rng();  // one draw per task, in order (collectSacDataset's seeding)
-  std::vector<TaskData> data(tasks.size());
-  std::mutex print;
-  int done = 0;
-  parallelFor(static_cast<int>(tasks.size()), o.threads, [&](int k) {
-    const auto i = static_cast<std::size_t>(k);
-    AnyEnvironment local = env;
-    Rng g(seeds[i]);
-    SacTaskReport rep;
-    data[i] = collectSacTask(local, tasks[i], o, g, &rep);
-    const std::lock_guard<std::mutex> lock(print);
-    ++done;
-    double last = 0.0;
-    const std::size_t n = std::min<std::size_t>(3, rep.episodeReturns.size());
-    for (std::size_t j = rep.episodeReturns.size() - n; j < rep.episodeReturns.size(); ++j)
-      last += rep.episodeReturns[j] / static_cast<double>(n);
-    std::cerr << "pretrain: SAC data " << done << "/" << tasks.size() << ": task " << tasks[i].toString() << ", "
-              << rep.episodeReturns.size() << " episodes, "
-              << (n ? "mean return of the last " + std::to_string(n) + " " + fixed(last, 1) : std::string("none ended"))
-              << ", " << rep.updates << " updates ("
-              << fixed(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 1) << " s)\n";
-  });
-  TransitionDataset ds(std::string(env.name()), env.observationDim(), env.actionDim());
-  for (auto& d : data) ds.addTask(std::move(d));
-  return ds;
-}
-
-int run(const Args& a) {
+int run(Args a) {
   using namespace metapref;
   const auto wallStart = std::chrono::steady_clock::now();
   const EnvironmentRegistry registry = EnvironmentRegistry::builtin();
@@ -220,6 +195,44 @@ int run(const Args& a) {
     }
   }
   const bool sac = a.data == "sac";
+  // --data DIR: collect_data's files instead of a collection; its sizes become this run's.
+  const bool fromFolder = a.data != "sac" && a.data != "behaviour";
+  TransitionDataset stored;
+  ComparisonSet storedSet;
+  std::vector<std::size_t> storedIndex;  // tasks[i] is task storedIndex[i] of the files
+  if (fromFolder) {
+    const std::filesystem::path dir = a.data;
+    const std::string where = "--data: `" + dir.string() + "`";
+    for (const std::string& f : a.dataFlagsGiven)
+      throw BadArgument(f + ": not used with --data DIR (the folder's data and comparisons are used as they are)");
+    try {
+      const nlohmann::json m = nlohmann::json::parse(readFile(dir / "manifest.json"));
+      const std::string env = m.at("env").get<std::string>();
+      if (env != a.env) throw BadArgument(where + " holds data of " + env + ", expected data of --env " + a.env);
+      stored = TransitionDataset::load(dir / "dataset.mpds");
+      storedSet = ComparisonSet::load(dir / "comparisons.mpcmp");
+      storedSet.checkMatches(stored);
+    } catch (const BadArgument&) {
+      throw;
+    } catch (const std::exception& e) {
+      throw BadArgument(where + ": " + oneLine(e.what()));
+    }
+    a.segmentLength = static_cast<int>(storedSet.segmentLength);
+    a.stepsPerTask = std::numeric_limits<std::int64_t>::max();
+    a.comparisonsPerTask = a.validationComparisons = std::numeric_limits<std::int64_t>::max();
+    for (std::size_t i = 0; i < tasks.size(); ++i) {
+      std::size_t k = 0;
+      while (k < stored.taskCount() && !(stored.taskData(k).task == tasks[i])) ++k;
+      if (k == stored.taskCount())
+        throw BadArgument(where + " has no data of the " + (i < nTrain ? "training" : "validation") + " task " +
+                          tasks[i].toString());
+      storedIndex.push_back(k);
+      a.stepsPerTask = std::min<std::int64_t>(a.stepsPerTask, stored.taskData(k).size());
+      std::int64_t& n = i < nTrain ? a.comparisonsPerTask : a.validationComparisons;
+      n = std::min<std::int64_t>(n, static_cast<std::int64_t>(storedSet.tasks[k].size()));
+    }
+    if (nValid == 0) a.validationComparisons = 0;
+  }
 
   CollectOptions co;
   co.stepsPerTask = a.stepsPerTask;
@@ -231,7 +244,8 @@ int run(const Args& a) {
   try {
     co.validate();
   } catch (const InvalidArgument& e) {
-    throw BadArgument(std::string("--mix: ") + e.what());
+    const std::string m = e.what();
+    throw BadArgument((m.find("actionNoise") != std::string::npos ? "--noise: " : "--mix: ") + m);
   }
   if (!sac && (a.mix[1] > 0 || a.mix[2] > 0) && !env.hasScriptedAction())
     throw BadArgument("--mix: " + a.env + " has no scripted expert, expected scripted and cross-task weights 0, got " +
@@ -252,7 +266,24 @@ int run(const Args& a) {
   std::vector<Eigen::Index> sizes{env.observationDim() + env.actionDim()};
   sizes.insert(sizes.end(), a.rewardHidden.begin(), a.rewardHidden.end());
   sizes.push_back(1);
-  const Model model(Model::Network(sizes), a.ensemble);
+  // Memory, before allocating (lower bounds): the data (s, a, r, s' and flags per step in
+  // double), the comparisons (two segments of s, a per pair, float) and the reward ensemble with
+  // its meta-learning copies (parameters, gradient, Adam's two moments, per task of a batch).
+  const auto obs = static_cast<double>(env.observationDim()), act = static_cast<double>(env.actionDim());
+  const auto taskCount = static_cast<double>(tasks.size());
+  checkMemory("--steps-per-task", "the offline data of " + std::to_string(tasks.size()) + " tasks x " +
+                                      std::to_string(a.stepsPerTask) + " steps",
+              taskCount * static_cast<double>(a.stepsPerTask) * (2.0 * obs + act + 1.0) * sizeof(double));
+  checkMemory("--comparisons-per-task",
+              "the comparisons of " + std::to_string(tasks.size()) + " tasks (segments of " +
+                  std::to_string(a.segmentLength) + " steps)",
+              (static_cast<double>(nTrain) * static_cast<double>(a.comparisonsPerTask) +
+               static_cast<double>(nValid) * static_cast<double>(a.validationComparisons)) *
+                  2.0 * static_cast<double>(a.segmentLength) * (obs + act) * sizeof(float));
+  checkMemory("--reward-hidden", "a reward model of " + std::to_string(a.ensemble) + " x " + listText(sizes),
+              (4.0 + static_cast<double>(a.tasksPerBatch)) * static_cast<double>(a.ensemble) * mlpParameters(sizes) *
+                  sizeof(float));
+  const Model model(Model::Network(sizes), a.ensemble, metapref::BradleyTerry({.labelSmoothing = a.labelSmoothing}));
   Trainer::Options to;
   to.outerSteps = a.outerSteps;
   to.evalEvery = a.evalEvery;
@@ -263,25 +294,37 @@ int run(const Args& a) {
   if (static_cast<std::size_t>(a.tasksPerBatch) > nTrain)
     throw BadArgument("--tasks-per-batch: expected <= " + std::to_string(nTrain) + " (training tasks of " + a.env +
                       "), got " + std::to_string(a.tasksPerBatch));
+  const std::string perTaskFlag = fromFolder ? "--data: comparisons of the folder's training tasks" : "--comparisons-per-task";
+  const std::string validFlag = fromFolder ? "--data: comparisons of the folder's validation tasks" : "--validation-comparisons";
   if (a.support + a.query > a.comparisonsPerTask)
-    throw BadArgument("--comparisons-per-task: expected >= support + query = " + std::to_string(a.support + a.query) +
+    throw BadArgument(perTaskFlag + ": expected >= support + query = " + std::to_string(a.support + a.query) +
                       ", got " + std::to_string(a.comparisonsPerTask));
   if (nValid > 0 && a.support + a.query > a.validationComparisons)
-    throw BadArgument("--validation-comparisons: expected >= support + query = " +
+    throw BadArgument(validFlag + ": expected >= support + query = " +
                       std::to_string(a.support + a.query) + ", got " + std::to_string(a.validationComparisons));
   if (a.segmentLength > a.stepsPerTask)
     throw BadArgument("--segment-length: expected <= --steps-per-task = " + std::to_string(a.stepsPerTask) +
                       ", got " + std::to_string(a.segmentLength));
+  if (a.segmentLength > env.maxEpisodeSteps())
+    throw BadArgument("--segment-length: expected <= the episode length " + std::to_string(env.maxEpisodeSteps()) +
+                      " (segments lie within one episode), got " + std::to_string(a.segmentLength));
   // The output folder must be writable before minutes of work, not after.
   if (a.out.empty() || std::filesystem::is_directory(a.out))
     throw BadArgument("--out: expected a file name, got `" + a.out.string() + "`");
+  checkWritableFolder("--out", a.out.has_parent_path() ? a.out.parent_path() : std::filesystem::path("."));
+  PerTensorLr ratePolicy;
   try {
-    if (a.out.has_parent_path()) std::filesystem::create_directories(a.out.parent_path());
-  } catch (const std::filesystem::filesystem_error& e) {
-    throw BadArgument("--out: cannot create the folder of `" + a.out.string() + "` (" + e.code().message() + ")");
+    ratePolicy = PerTensorLr({.initial = a.innerLr, .positive = a.positiveRates});
+  } catch (const InvalidArgument& e) {
+    throw BadArgument(std::string("--inner-lr: ") + e.what());
   }
-  Trainer trainer(model, Learner({.innerSteps = a.innerSteps}, PerTensorLr({.initial = a.innerLr})), to);
+  Trainer trainer(model, Learner({.innerSteps = a.innerSteps}, ratePolicy), to);
 
+  if (fromFolder) {
+    std::cerr << "pretrain: env " << a.env << ", " << nTrain << " training and " << nValid
+              << " validation tasks, seed " << a.seed << "; data and comparisons from " << a.data
+              << " (segments of " << a.segmentLength << " steps)\n";
+  } else {
   std::cerr << "pretrain: env " << a.env << ", " << nTrain << " training and " << nValid
             << " validation tasks, seed " << a.seed << "; collecting " << a.stepsPerTask << " transitions per task "
             << (sac ? "as SAC replay data (" + std::to_string(a.sacWarmup) + " random steps, SAC " +
@@ -289,17 +332,26 @@ int run(const Args& a) {
                     : "from behaviour policies (mix " + fixed(a.mix[0], 2) + "," + fixed(a.mix[1], 2) + "," +
                           fixed(a.mix[2], 2) + ", noise " + fixed(a.noise, 2) + ")")
             << ", segments of " << a.segmentLength << " steps\n";
-  Rng rng(a.seed);
-  const TransitionDataset ds = sac ? sacData(env, tasks, so, rng, wallStart) : collectDataset(env, tasks, co, rng);
-  ScriptedTeacher oracle;  // the authors' oracle: 0.99-discounted true returns
-  std::vector<std::vector<Comparison>> comparisons(tasks.size());
-  for (std::size_t k = 0; k < tasks.size(); ++k) {
-    ComparisonOptions cmp;
-    cmp.perTask = k < nTrain ? a.comparisonsPerTask : a.validationComparisons;
-    cmp.segmentLength = a.segmentLength;
-    comparisons[k] = makeComparisons(ds, k, cmp, oracle, rng);
   }
-  const std::size_t transitions = ds.transitionCount();
+  Rng rng(a.seed);
+  std::vector<std::vector<Comparison>> comparisons(tasks.size());
+  std::size_t transitions = 0;
+  if (fromFolder) {
+    for (std::size_t i = 0; i < tasks.size(); ++i) {
+      comparisons[i] = storedSet.materialize(stored, storedIndex[i]);
+      transitions += static_cast<std::size_t>(stored.taskData(storedIndex[i]).size());
+    }
+  } else {
+    const TransitionDataset ds = collectWithProgress("pretrain", env, tasks, sac, co, so, rng, wallStart);
+    ScriptedTeacher oracle;  // the authors' oracle: 0.99-discounted true returns
+    for (std::size_t k = 0; k < tasks.size(); ++k) {
+      ComparisonOptions cmp;
+      cmp.perTask = k < nTrain ? a.comparisonsPerTask : a.validationComparisons;
+      cmp.segmentLength = a.segmentLength;
+      comparisons[k] = makeComparisons(ds, k, cmp, oracle, rng);
+    }
+    transitions = ds.transitionCount();
+  }
   const TaskSet train = taskSet(comparisons, 0, nTrain, tasks);
   const TaskSet valid = taskSet(comparisons, nTrain, nValid, tasks);
   std::cerr << "pretrain: " << transitions << " transitions, comparisons " << a.comparisonsPerTask
@@ -343,6 +395,8 @@ int run(const Args& a) {
                              {"post_adapt_query_accuracy", report.best.postAdaptQueryAccuracy}};
   side["reward_hidden"] = a.rewardHidden;
   side["ensemble"] = a.ensemble;
+  side["label_smoothing"] = a.labelSmoothing;
+  side["positive_rates"] = a.positiveRates;
   side["train_tasks"] = nTrain;
   side["validation_tasks"] = nValid;
   side["data"] = a.data;
@@ -389,80 +443,87 @@ int main(int argc, char** argv) {
   };
   app.add_option("--env", a.env, "task family")->required()->check(CLI::IsMember(envs));
   app.add_option("--out", a.out, "checkpoint file to write (atomically)")->required();
-  app.add_option("--seed", a.seed, "random seed (data, comparisons, initialisation, meta-batches)")->capture_default_str();
+  app.add_option("--seed", a.seed, "random seed (data, comparisons, initialisation, meta-batches)")->capture_default_str()->check(anyOf<std::uint64_t>());
   app.add_option("--outer-steps", a.outerSteps, "outer (meta) steps; the paper: 100000")
-      ->capture_default_str()->check(CLI::Range(std::int64_t{1}, std::int64_t{1} << 40));
+      ->capture_default_str()->check(inRange(std::int64_t{1}, std::int64_t{1} << 40));
   app.add_option("--train-tasks", a.trainTasks, "use the family's first N training tasks (0: all)")
-      ->capture_default_str()->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 20));
+      ->capture_default_str()->check(inRange(std::int64_t{0}, std::int64_t{1} << 20));
   app.add_option("--data", a.data,
-                 "offline data: behaviour (policy rollouts, --mix) or sac (SAC replay per task); " +
+                 "offline data: behaviour (policy rollouts, --mix), sac (SAC replay per task) or a folder written by "
+                 "collect_data (its data and comparisons as they are); " +
                      perFamily([](const FamilyDefaults& d) {
                        return std::string(d.data == metapref::OfflineData::SacReplay ? "sac" : "behaviour");
                      }))
-      ->check(CLI::IsMember({"behaviour", "sac"}));
+      ->check(CLI::Validator(
+          [](std::string& v) -> std::string {
+            if (v == "behaviour" || v == "sac" || std::filesystem::is_regular_file(std::filesystem::path(v) / "manifest.json"))
+              return {};
+            return "expected behaviour, sac or a folder written by collect_data (with manifest.json), got `" + v + "`";
+          },
+          "behaviour|sac|DIR"));
   app.add_option("--steps-per-task", a.stepsPerTask,
                  "offline transitions per task; " + perFamily([&](const FamilyDefaults& d) { return num(d.stepsPerTask); }))
-      ->check(CLI::Range(std::int64_t{1}, std::int64_t{1} << 32));
+      ->check(inRange(std::int64_t{1}, std::int64_t{1} << 32));
   app.add_option("--comparisons-per-task", a.comparisonsPerTask,
                  "labelled pairs per training task; " +
                      perFamily([&](const FamilyDefaults& d) { return num(d.comparisonsPerTask); }))
-      ->check(CLI::Range(std::int64_t{1}, std::int64_t{1} << 32));
+      ->check(inRange(std::int64_t{1}, std::int64_t{1} << 32));
   app.add_option("--validation-comparisons", a.validationComparisons,
                  "labelled pairs per validation task; " +
                      perFamily([&](const FamilyDefaults& d) { return num(d.validationComparisons); }))
-      ->check(CLI::Range(std::int64_t{1}, std::int64_t{1} << 32));
+      ->check(inRange(std::int64_t{1}, std::int64_t{1} << 32));
   app.add_option("--segment-length", a.segmentLength,
                  "steps per segment; " + perFamily([&](const FamilyDefaults& d) { return num(d.segmentLength); }))
-      ->check(CLI::Range(1, 100000));
-  app.add_option("--mix", a.mix,
+      ->check(inRange(1, 100000));
+  listOption(app, "--mix", a.mix,
                  "--data behaviour: weights of uniform random, own-expert and other-experts episodes; " +
                      perFamily([&](const FamilyDefaults& d) {
                        return num(d.uniformWeight) + "," + num(d.scriptedWeight) + "," + num(d.crossTaskWeight);
-                     }))
-      ->delimiter(',')->expected(3)->check(CLI::Range(0.0, 1e6));
+                     }), 0.0, 1e6, 3, 3);
   app.add_option("--noise", a.noise,
                  "Gaussian action noise of expert episodes; " +
                      perFamily([&](const FamilyDefaults& d) { return num(d.actionNoise); }))
-      ->check(CLI::Range(0.0, 1e6));
+      ->check(inRange(0.0, 1e6));
   app.add_option("--sac-warmup", a.sacWarmup,
                  "--data sac: uniform random steps before each agent learns; " +
                      perFamily([&](const FamilyDefaults& d) { return num(d.sacWarmupSteps); }))
-      ->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 32));
-  app.add_option("--sac-hidden", a.sacHidden,
+      ->check(inRange(std::int64_t{0}, std::int64_t{1} << 32));
+  listOption(app, "--sac-hidden", a.sacHidden,
                  "--data sac: the agents' hidden widths; " +
-                     perFamily([&](const FamilyDefaults& d) { return listText(d.sacHidden, ','); }))
-      ->delimiter(',')->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
+                     perFamily([&](const FamilyDefaults& d) { return listText(d.sacHidden, ','); }), Eigen::Index{1}, Eigen::Index{1} << 16);
   app.add_option("--sac-batch-size", a.sacBatchSize, "--data sac: the agents' batch size")
-      ->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 24));
+      ->capture_default_str()->check(inRange(Eigen::Index{1}, Eigen::Index{1} << 24));
   app.add_option("--episode-steps", a.episodeSteps,
                  "episode time limit of the data (0: the env's own: " + episodeLengths() + ")")
-      ->capture_default_str()->check(CLI::Range(0, 1 << 30));
-  app.add_option("--reward-hidden", a.rewardHidden, "hidden widths of the reward network")
-      ->delimiter(',')->capture_default_str()->check(CLI::Range(Eigen::Index{1}, Eigen::Index{1} << 16));
-  app.add_option("--ensemble", a.ensemble, "ensemble members E")->capture_default_str()->check(CLI::Range(1, 64));
-  app.add_option("--inner-steps", a.innerSteps, "inner steps K")->capture_default_str()->check(CLI::Range(1, 16));
+      ->capture_default_str()->check(inRange(0, 1 << 30));
+  listOption(app, "--reward-hidden", a.rewardHidden, "hidden widths of the reward network", Eigen::Index{1}, Eigen::Index{1} << 16);
+  app.add_option("--ensemble", a.ensemble, "ensemble members E")->capture_default_str()->check(inRange(1, 64));
+  app.add_option("--inner-steps", a.innerSteps, "inner steps K")->capture_default_str()->check(inRange(1, 16));
   app.add_option("--inner-lr", a.innerLr, "initial per-tensor inner rate")
-      ->capture_default_str()->check(CLI::Range(0.0, 10.0));
+      ->capture_default_str()->check(inRange(0.0, 10.0));
+  app.add_flag("--positive-rates", a.positiveRates, "learn log-rates (a = exp(rho) > 0) instead of the rates");
+  app.add_option("--label-smoothing", a.labelSmoothing, "Bradley-Terry label smoothing m: targets (1 - 2m) y + m")
+      ->capture_default_str()->check(inRange(0.0, 0.499999));
   app.add_option("--outer-lr", a.outerLr, "outer Adam learning rate")
-      ->capture_default_str()->check(CLI::Range(1e-12, 10.0));
+      ->capture_default_str()->check(inRange(1e-12, 10.0));
   app.add_option("--tasks-per-batch", a.tasksPerBatch, "tasks per meta-batch")
-      ->capture_default_str()->check(CLI::Range(1, 1024));
+      ->capture_default_str()->check(inRange(1, 1024));
   app.add_option("--support", a.support,
                  "support comparisons per task; " + perFamily([&](const FamilyDefaults& d) { return num(d.support); }))
-      ->check(CLI::Range(1, 1 << 20));
+      ->check(inRange(1, 1 << 20));
   app.add_option("--query", a.query,
                  "query comparisons per task; " + perFamily([&](const FamilyDefaults& d) { return num(d.query); }))
-      ->check(CLI::Range(1, 1 << 20));
+      ->check(inRange(1, 1 << 20));
   app.add_option("--eval-every", a.evalEvery,
                  "outer steps between validations; " +
                      perFamily([&](const FamilyDefaults& d) { return num(d.metaEvalEvery); }))
-      ->check(CLI::Range(1, 1 << 30));
+      ->check(inRange(1, 1 << 30));
   app.add_option("--validation-batches", a.validationBatches,
                  "fixed validation meta-batches; " +
                      perFamily([&](const FamilyDefaults& d) { return num(d.validationBatches); }))
-      ->check(CLI::Range(1, 1 << 20));
+      ->check(inRange(1, 1 << 20));
   app.add_option("--threads", a.threads, "worker threads (results do not depend on it)")
-      ->capture_default_str()->check(CLI::Range(1, 256));
+      ->capture_default_str()->check(inRange(1, 256));
   return program::parseAndRun(
       "pretrain", app, argc, argv,
       [&] { applyFamilyDefaults(a, app, metapref::EnvironmentRegistry::builtin().defaults(a.env)); },

@@ -455,3 +455,88 @@ TEST_CASE("runEpisode: return, length and flags of one episode", "[data]") {
   CHECK(idle.steps == 1000);
   CHECK(idle.totalReward == Approx(-1000 * idle.finalGoalDistance).epsilon(1e-12));  // at rest
 }
+
+TEST_CASE("npy: the header is NumPy's format 1.0 and a round trip is exact", "[data][npy]") {
+  const std::vector<double> v{1.5, -2.0, 3.25, 0.0, 1e-300, -7.0};
+  const std::string b = npy::encode(v.data(), {2, 3});
+  // The magic, version 1.0, the header length, the dict; the data at a multiple of 64 bytes.
+  REQUIRE(b.substr(0, 8) == std::string("\x93NUMPY\x01\x00", 8));
+  const std::size_t len = static_cast<unsigned char>(b[8]) | (std::size_t{static_cast<unsigned char>(b[9])} << 8);
+  CHECK((10 + len) % 64 == 0);
+  const std::string dict = "{'descr': '<f8', 'fortran_order': False, 'shape': (2, 3), }";
+  CHECK(b.substr(10, dict.size()) == dict);
+  CHECK(b.find_first_not_of(' ', 10 + dict.size()) == 10 + len - 1);  // spaces, then '\n'
+
+  CHECK(b[10 + len - 1] == '\n');
+  CHECK(b.size() == 10 + len + 6 * sizeof(double));
+  const npy::Array a = npy::decode(b, "m");
+  CHECK(a.descr == "<f8");
+  CHECK(a.shape == std::vector<std::int64_t>{2, 3});
+  CHECK(a.values<double>() == v);  // C order: row 0 is 1.5, -2, 3.25
+  CHECK_THROWS_WITH(a.values<float>(), Contains("element type"));
+  // 1-d shapes keep Python's tuple comma; other element types; an empty array.
+  const std::vector<std::int8_t> l{0, 1, 3, 2, 1};
+  const std::string b1 = npy::encode(l.data(), {5});
+  CHECK(b1.find("'descr': '|i1', 'fortran_order': False, 'shape': (5,), }") != std::string::npos);
+  CHECK(npy::decode(b1, "l").values<std::int8_t>() == l);
+  const std::vector<std::int64_t> none;
+  const npy::Array e = npy::decode(npy::encode(none.data(), {0}), "e");
+  CHECK(e.shape == std::vector<std::int64_t>{0});
+  CHECK(e.count() == 0);
+  // Damage: truncated data, a bad magic.
+  CHECK_THROWS_AS(npy::decode(b.substr(0, b.size() - 1), "t"), FormatError);
+  CHECK_THROWS_WITH(npy::decode("\x93NUMPZ" + b.substr(6), "z"), Contains("bad magic"));
+}
+
+TEST_CASE("npy: exportNpy writes every transition and comparison, segments at their rows", "[data][npy]") {
+  TempDir dir;
+  const TransitionDataset ds = smallDataset(Catch::rngSeed(), 700);
+  Rng rng(5);
+  ScriptedTeacher oracle;
+  ComparisonOptions o;
+  o.perTask = 20;
+  const auto all = makeAllComparisons(ds, o, oracle, rng);
+  const ComparisonSet set = ComparisonSet::fromComparisons(ds, all, o.segmentLength);
+  const auto files = npy::exportNpy(ds, set, dir.path / "npy");
+  CHECK(files.size() == 11);
+  const npy::Array obs = npy::load(dir.path / "npy" / "observations.npy");
+  const npy::Array act = npy::load(dir.path / "npy" / "actions.npy");
+  const npy::Array rew = npy::load(dir.path / "npy" / "rewards.npy");
+  const npy::Array term = npy::load(dir.path / "npy" / "terminated.npy");
+  const npy::Array task = npy::load(dir.path / "npy" / "task.npy");
+  const auto od = ds.observationDim(), ad = ds.actionDim();
+  REQUIRE(obs.shape == std::vector<std::int64_t>{static_cast<std::int64_t>(ds.transitionCount()), od});
+  REQUIRE(act.shape == std::vector<std::int64_t>{static_cast<std::int64_t>(ds.transitionCount()), ad});
+  const std::vector<double> o8 = obs.values<double>(), a8 = act.values<double>(), r8 = rew.values<double>();
+  const std::vector<std::uint8_t> t8 = term.values<std::uint8_t>();
+  const std::vector<std::int64_t> k8 = task.values<std::int64_t>();
+  std::size_t row = 0;
+  for (std::size_t k = 0; k < ds.taskCount(); ++k) {
+    const TaskData& d = ds.taskData(k);
+    for (Eigen::Index t = 0; t < d.size(); ++t, ++row) {
+      REQUIRE(k8[row] == static_cast<std::int64_t>(k));
+      REQUIRE(r8[row] == d.rewards(t));
+      REQUIRE(t8[row] == d.terminated[static_cast<std::size_t>(t)]);
+      for (Eigen::Index j = 0; j < od; ++j) REQUIRE(o8[row * std::size_t(od) + std::size_t(j)] == d.observations(t, j));
+      for (Eigen::Index j = 0; j < ad; ++j) REQUIRE(a8[row * std::size_t(ad) + std::size_t(j)] == d.actions(t, j));
+    }
+  }
+  // Comparisons: the segment starting at row `first` is the comparison's first segment.
+  const std::vector<std::int64_t> ct = npy::load(dir.path / "npy" / "comparison_task.npy").values<std::int64_t>();
+  const std::vector<std::int64_t> first = npy::load(dir.path / "npy" / "first.npy").values<std::int64_t>();
+  const std::vector<std::int64_t> second = npy::load(dir.path / "npy" / "second.npy").values<std::int64_t>();
+  const std::vector<std::int8_t> label = npy::load(dir.path / "npy" / "label.npy").values<std::int8_t>();
+  REQUIRE(ct.size() == set.size());
+  std::size_t i = 0;
+  for (std::size_t k = 0; k < all.size(); ++k)
+    for (const Comparison& c : all[k]) {
+      REQUIRE(ct[i] == static_cast<std::int64_t>(k));
+      REQUIRE(label[i] == static_cast<std::int8_t>(c.label));
+      for (Eigen::Index t = 0; t < o.segmentLength; ++t) {
+        REQUIRE(r8[std::size_t(first[i] + t)] == Approx(c.first.rewards(t)));
+        REQUIRE(r8[std::size_t(second[i] + t)] == Approx(c.second.rewards(t)));
+        REQUIRE(k8[std::size_t(first[i] + t)] == static_cast<std::int64_t>(k));
+      }
+      ++i;
+    }
+}

@@ -9,5 +9,6 @@
 #include "metapref/data/collect.hpp"
 #include "metapref/data/comparisons.hpp"
 #include "metapref/data/dataset.hpp"
+#include "metapref/data/npy.hpp"
 
 #endif

@@ -14,6 +14,10 @@
 #                                     sizes writes a checkpoint that fewshot_pbrl --method fewshot
 #                                     loads and runs to summary.json (fixture of the checks below)
 #   programs.fewshot_pbrl.bad.<env>_* their goal range and arity, a checkpoint of another family
+#   programs.<prog>.version           --version prints the program and the library version
+#   programs.<prog>.strict.<case>     numbers that do not fit, nan, empty list items, sizes that
+#                                     cannot fit in memory, unwritable outputs: exit 2 with one
+#                                     line naming the flag, before any work or file (issue 13)
 # All are labelled `programs`.
 if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pbrl.cpp"
    AND EXISTS "${PROJECT_SOURCE_DIR}/examples/pretrain.cpp")
@@ -65,6 +69,105 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   _metapref_bad(missing_checkpoint "--pretrained: no such file" --method init --pretrained ${_pw}/nowhere.ckpt)
   _metapref_bad(damaged_checkpoint "--pretrained: .*bad magic" --method fewshot
                 --pretrained ${CMAKE_CURRENT_LIST_DIR}/tests.cmake)
+  # A file that is no checkpoint: its first bytes escaped (an ELF program starts with 0x7f and
+  # holds NULs), and no hint about --reward-hidden (no flag can fix a damaged file).
+  add_test(NAME programs.fewshot_pbrl.bad.binary_checkpoint
+    COMMAND ${CMAKE_COMMAND} "-DCMD=${_fs};--out;${_pw}/bad-binary;--method;fewshot;--pretrained;${_fs}" -DEXPECT_RC=2
+      "-DEXPECT_REGEX=--pretrained: .*bad magic.*got \"\\\\x7fELF\\\\x0[12]" "-DEXPECT_NOT_REGEX=--reward-hidden"
+      -DONE_LINE=ON "-DCLEAN=${_pw}/bad-binary" -P ${_expect})
+  list(APPEND _tests programs.fewshot_pbrl.bad.binary_checkpoint)
+
+  foreach(_p fewshot_pbrl pretrain)
+    add_test(NAME programs.${_p}.version
+      COMMAND ${CMAKE_COMMAND} "-DCMD=$<TARGET_FILE:${_p}>;--version" -DEXPECT_RC=0
+        "-DEXPECT_STDOUT_REGEX=^${_p} \\(metapref [0-9]+\\.[0-9]+\\.[0-9]+\\)" -P ${_expect})
+    list(APPEND _tests programs.${_p}.version)
+  endforeach()
+
+  # Strict flags, checked before any work or file: test name, program, regex on stderr, a path
+  # the refused run must not have written ("" for none), then the arguments.  The regexes name
+  # the flag and the bad text only (the wording of "expected ..." may change).
+  function(_metapref_refused name prog regex absent)
+    set(_extra "")
+    if(absent)
+      set(_extra "-DEXPECT_ABSENT=${absent}")
+    endif()
+    add_test(NAME programs.${name}
+      COMMAND ${CMAKE_COMMAND} "-DCMD=${prog};${ARGN}" -DEXPECT_RC=2 "-DEXPECT_REGEX=${regex}" -DONE_LINE=ON
+        ${_extra} -P ${_expect})
+    set(_tests ${_tests} programs.${name} PARENT_SCOPE)
+  endfunction()
+  set(_pt "$<TARGET_FILE:pretrain>")
+  set(_sr "${_pw}/strict")
+  foreach(_p fewshot_pbrl pretrain)
+    if(_p STREQUAL "fewshot_pbrl")
+      set(_o --method pebble --out ${_sr}/fs-run)
+    else()
+      set(_o --env point_mass --out ${_sr}/pt.ckpt)
+    endif()
+    _metapref_refused(${_p}.strict.seed_negative "$<TARGET_FILE:${_p}>" "^${_p}: --seed: [^\n]*-1" "" ${_o} --seed -1)
+    _metapref_refused(${_p}.strict.seed_2_64 "$<TARGET_FILE:${_p}>" "^${_p}: --seed: [^\n]*18446744073709551616" ""
+                      ${_o} --seed 18446744073709551616)
+    _metapref_refused(${_p}.strict.seed_text "$<TARGET_FILE:${_p}>" "^${_p}: --seed: [^\n]*12abc" "" ${_o} --seed 12abc)
+    _metapref_refused(${_p}.strict.empty_item "$<TARGET_FILE:${_p}>" "^${_p}: --reward-hidden: [^\n]*empty" ""
+                      ${_o} --reward-hidden 16,,16)
+    _metapref_refused(${_p}.strict.trailing_comma "$<TARGET_FILE:${_p}>" "^${_p}: --reward-hidden: [^\n]*empty" ""
+                      ${_o} --reward-hidden 16,16,)
+    _metapref_refused(${_p}.strict.huge_model "$<TARGET_FILE:${_p}>" "^${_p}: --reward-hidden: [^\n]*memory" ""
+                      ${_o} --reward-hidden 65536,65536)
+  endforeach()
+  _metapref_refused(fewshot_pbrl.strict.reward_scale_nan ${_fs} "^fewshot_pbrl: --reward-scale: [^\n]*nan"
+                    ${_sr}/fs-nan/run.json --method sac --out ${_sr}/fs-nan --reward-scale nan)
+  _metapref_refused(fewshot_pbrl.strict.reward_shift_inf ${_fs} "^fewshot_pbrl: --reward-shift: [^\n]*inf"
+                    ${_sr}/fs-inf/run.json --method pebble --out ${_sr}/fs-inf --reward-shift inf)
+  _metapref_refused(fewshot_pbrl.strict.goal_empty_item ${_fs} "^fewshot_pbrl: --goal: [^\n]*empty"
+                    ${_sr}/fs-goal/run.json --method pebble --out ${_sr}/fs-goal --goal 0.5,,0.3)
+  _metapref_refused(fewshot_pbrl.strict.episode_steps_1 ${_fs} "^fewshot_pbrl: --segment-length: [^\n]*episode length 1"
+                    ${_sr}/fs-ep1/run.json --method pebble --out ${_sr}/fs-ep1 --episode-steps 1)
+  _metapref_refused(fewshot_pbrl.strict.segment_over_episode ${_fs}
+                    "^fewshot_pbrl: --segment-length: [^\n]*episode length 400[^\n]*1000"
+                    ${_sr}/fs-seg/run.json --method pebble --out ${_sr}/fs-seg --episode-steps 400 --segment-length 1000)
+  _metapref_refused(fewshot_pbrl.strict.segment_1001 ${_fs}
+                    "^fewshot_pbrl: --segment-length: [^\n]*episode length 1000[^\n]*1001"
+                    ${_sr}/fs-seg2/run.json --method pebble --out ${_sr}/fs-seg2 --segment-length 1001)
+  _metapref_refused(fewshot_pbrl.strict.segment_before_session ${_fs}
+                    "^fewshot_pbrl: --segment-length: [^\n]*first session 20"
+                    ${_sr}/fs-seg3/run.json --method pebble --out ${_sr}/fs-seg3 --warmup 20 --segment-length 50)
+  _metapref_refused(fewshot_pbrl.strict.huge_steps ${_fs} "^fewshot_pbrl: --steps: [^\n]*memory"
+                    ${_sr}/fs-steps/run.json --method pebble --out ${_sr}/fs-steps --steps 1000000000000000)
+  _metapref_refused(fewshot_pbrl.strict.steps_overflow ${_fs} "^fewshot_pbrl: --steps: [^\n]*99999999999999999999"
+                    "" --method pebble --out ${_sr}/fs-steps --steps 99999999999999999999)
+  _metapref_refused(fewshot_pbrl.strict.unwritable_out ${_fs} "^fewshot_pbrl: --out: " ""
+                    --method pebble --out /proc/self/metapref-run)
+  if(TARGET metapref_human)
+    _metapref_refused(fewshot_pbrl.strict.token_space ${_fs} "^fewshot_pbrl: --token: " ${_sr}/fs-token/run.json
+                      --teacher web --method pebble --out ${_sr}/fs-token --token "a b")
+  endif()
+  _metapref_refused(pretrain.strict.inner_lr_nan ${_pt} "^pretrain: --inner-lr: [^\n]*nan" ""
+                    --env point_mass --out ${_sr}/pt.ckpt --inner-lr nan)
+  _metapref_refused(pretrain.strict.noise_nan ${_pt} "^pretrain: --noise: [^\n]*nan" ""
+                    --env point_mass --out ${_sr}/pt.ckpt --noise nan)
+  _metapref_refused(pretrain.strict.mix_empty_item ${_pt} "^pretrain: --mix: [^\n]*empty" ""
+                    --env point_mass --out ${_sr}/pt.ckpt --mix 1,,0)
+  _metapref_refused(pretrain.strict.mix_arity ${_pt} "^pretrain: --mix: [^\n]*3[^\n]*got 2" ""
+                    --env point_mass --out ${_sr}/pt.ckpt --mix 1,0)
+  _metapref_refused(pretrain.strict.huge_steps ${_pt} "^pretrain: --steps-per-task: [^\n]*memory" ""
+                    --env point_mass --out ${_sr}/pt.ckpt --steps-per-task 4294967296)
+  _metapref_refused(pretrain.strict.segment_over_episode ${_pt} "^pretrain: --segment-length: [^\n]*episode length 5"
+                    "" --env point_mass --out ${_sr}/pt.ckpt --episode-steps 5)
+  _metapref_refused(fewshot_pbrl.strict.knob_for_oracle ${_fs} "^fewshot_pbrl: --teacher-beta: [^\n]*--teacher oracle"
+                    ${_sr}/fs-knob/run.json --method pebble --out ${_sr}/fs-knob --teacher-beta 2)
+  _metapref_refused(fewshot_pbrl.strict.knob_range ${_fs} "^fewshot_pbrl: --teacher-mistake: [^\n]*1.5" ""
+                    --method pebble --out ${_sr}/fs-knob --teacher mistake --teacher-mistake 1.5)
+  _metapref_refused(fewshot_pbrl.strict.label_smoothing ${_fs} "^fewshot_pbrl: --label-smoothing: [^\n]*0.5" ""
+                    --method pebble --out ${_sr}/fs-knob --label-smoothing 0.5)
+  _metapref_refused(pretrain.strict.positive_rates_zero ${_pt} "^pretrain: --inner-lr: [^\n]*positive" ""
+                    --env point_mass --out ${_sr}/pt.ckpt --positive-rates --inner-lr 0)
+  # Unwritable output: refused at the start (the default sizes would take minutes of work).
+  _metapref_refused(pretrain.strict.unwritable_out ${_pt} "^pretrain: --out: " "" --env point_mass
+                    --out /proc/self/metapref.ckpt)
+  set_tests_properties(programs.pretrain.strict.unwritable_out programs.fewshot_pbrl.strict.unwritable_out
+                       PROPERTIES TIMEOUT 30)
 
   # pretrain's bad arguments: name, regex on stderr, then its arguments.
   function(_metapref_pretrain_bad name regex)
@@ -94,7 +197,7 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   set_tests_properties(programs.fewshot_pbrl.resume PROPERTIES FIXTURES_REQUIRED metapref_tiny_ckpt)
   list(APPEND _tests programs.pretrain.tiny programs.fewshot_pbrl.summary programs.fewshot_pbrl.resume)
   # Checks that need the checkpoint or the finished run.
-  _metapref_bad(mismatched_checkpoint "--pretrained: .*other architecture: layer sizes" --method fewshot
+  _metapref_bad(mismatched_checkpoint "--pretrained: .*other architecture: layer sizes.*--reward-hidden" --method fewshot
                 --pretrained ${_pw}/e2e/tiny.ckpt)
   set_tests_properties(programs.fewshot_pbrl.bad.mismatched_checkpoint PROPERTIES FIXTURES_REQUIRED metapref_tiny_ckpt)
   add_test(NAME programs.fewshot_pbrl.bad.other_run
@@ -118,7 +221,7 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   # (panda_reach and point_mass both have 3 + 3 = 4 + 2 = 6 inputs).  Tiny run sizes so that a
   # regression fails quickly (exit 0) rather than by the timeout.
   set(_small_model ${_small_model} --steps 60 --warmup 10 --session-every 20 --queries 2 --per-session 2
-      --eval-every 60 --eval-episodes 1 --episode-steps 20 --sac-hidden 8 --batch-size 8)
+      --eval-every 60 --eval-episodes 1 --episode-steps 20 --segment-length 10 --sac-hidden 8 --batch-size 8)
   _metapref_bad(other_family "--pretrained: .*cheetah_velocity.ckpt.*other task family, expected panda_push, got cheetah_velocity"
                 --env panda_push --method fewshot --pretrained ${_pw}/family/cheetah_velocity.ckpt ${_small_model})
   set_tests_properties(programs.fewshot_pbrl.bad.other_family PROPERTIES FIXTURES_REQUIRED metapref_ckpt_cheetah_velocity)

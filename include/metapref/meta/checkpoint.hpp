@@ -62,6 +62,22 @@ double activationSlope(const A& a) {
   else
     return 0.0;
 }
+//! Bytes as printable text: \xNN for anything outside printable ASCII (and for `"`, `\`).
+inline std::string escapedBytes(std::string_view b) {
+  static constexpr char hex[] = "0123456789abcdef";
+  std::string s;
+  for (const char ch : b) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (c >= 0x20 && c < 0x7f && c != '"' && c != '\\') {
+      s += ch;
+    } else {
+      s += "\\x";
+      s += hex[c >> 4];
+      s += hex[c & 15];
+    }
+  }
+  return s;
+}
 template <class T>
 std::string nameOf(const T& t) {
   if constexpr (requires { t.name(); })
@@ -237,7 +253,7 @@ MetaCheckpoint<S> loadMetaCheckpoint(const std::filesystem::path& path) {
   if (bytes.size() < 8 || std::memcmp(bytes.data(), detail::metaCheckpointMagic, 8) != 0)
     detail::fail<FormatError>(where, "not a metapref meta-learning checkpoint (bad magic)", "\"MPMETACK\"",
                               bytes.size() < 8 ? std::string("a file of ") + std::to_string(bytes.size()) + " bytes"
-                                               : std::string("\"") + bytes.substr(0, 8) + "\"");
+                                               : "\"" + detail::escapedBytes(std::string_view(bytes).substr(0, 8)) + "\"");
   if (bytes.size() < header)
     detail::fail<FormatError>(where, "file truncated (header)", std::to_string(header) + " bytes at least",
                               bytes.size());
