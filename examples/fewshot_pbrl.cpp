@@ -127,7 +127,9 @@ struct Args {
   std::int64_t stopAtStep = -1;  // hidden: return at this step as if killed (tests)
   std::string host = "127.0.0.1";  // --teacher web
   int port = 8080;
-  std::string token;
+  std::string token;  // "": a random one
+  bool noToken = false;
+  bool hideGoal = false;  // --teacher web/terminal
 };
 
 //! Fills the (family) fields that were not given on the command line.
@@ -148,6 +150,23 @@ void applyFamilyDefaults(Args& a, const CLI::App& app, const metapref::FamilyDef
 
 // ---- teachers and samplers chosen at run time (one trainer instantiation per updater) ----
 
+#ifdef METAPREF_HAS_WEB_TEACHER
+//! --teacher web's server options (checked before any work: bad --host, --token, --no-token).
+metapref::WebTeacherOptions webOptions(const Args& a) {
+  metapref::WebTeacherOptions o;
+  o.host = a.host;
+  o.port = a.port;
+  o.token = a.token;
+  o.requireToken = !a.noToken;
+  try {
+    o.validate();
+  } catch (const metapref::InvalidArgument& e) {
+    throw BadArgument(std::string("--teacher web: ") + e.what());
+  }
+  return o;
+}
+#endif
+
 //! The authors' oracle (scripted, discounted 0.99) or one of B-Pref's noisy presets.
 class ProgramTeacher {
  public:
@@ -158,13 +177,12 @@ class ProgramTeacher {
       metapref::TerminalTeacherOptions o;
       o.logPath = log;
       o.budget = a.queries;
+      if (!a.hideGoal) o.target = metapref::taskTarget(env);
       t_ = metapref::TerminalTeacher(metapref::sceneFunction(env), std::cerr, o);
     } else if (name == "web") {
 #ifdef METAPREF_HAS_WEB_TEACHER
-      metapref::WebTeacherOptions o;
-      o.host = a.host;
-      o.port = a.port;
-      o.token = a.token;
+      metapref::WebTeacherOptions o = webOptions(a);
+      if (!a.hideGoal) o.target = metapref::taskTarget(env);
       o.logPath = log;
       o.metricsCsv = a.out / "metrics.csv";
       o.budget = a.queries;
@@ -425,6 +443,9 @@ int run(Args a) {
   // 1. Every argument, before any work.
   if ((a.teacher == "web" || a.teacher == "terminal") && a.method == "sac")
     throw BadArgument("--teacher " + a.teacher + ": --method sac asks no queries");
+#ifdef METAPREF_HAS_WEB_TEACHER
+  if (a.teacher == "web") webOptions(a);
+#endif
   const TaskFamily family = makeTaskFamily(a.env);
   AnyEnvironment env = makeEnv(a);
   const Task goal = a.goal.empty() ? family.evaluation : Task(a.goal);
@@ -601,7 +622,9 @@ int main(int argc, char** argv) {
   app.add_option("--host", a.host, "--teacher web: address to serve the page on")->capture_default_str();
   app.add_option("--port", a.port, "--teacher web: port (0: any free one, printed)")->capture_default_str()
       ->check(CLI::Range(0, 65535));
-  app.add_option("--token", a.token, "--teacher web: access token required by the page's API (beyond loopback)");
+  app.add_option("--token", a.token, "--teacher web: access token required by the page's API (default: a random one, in the printed URL)");
+  app.add_flag("--no-token", a.noToken, "--teacher web: serve without a token (only on a loopback --host)");
+  app.add_flag("--hide-goal", a.hideGoal, "--teacher web/terminal: do not draw the task's target for the person (drawn by default)");
   app.add_option("--sampler", a.sampler, "query sampler after the uniform first session: disagreement, uniform, "
                                          "entropy or kcenter")
       ->capture_default_str()->check(CLI::IsMember({"disagreement", "uniform", "entropy", "kcenter"}));

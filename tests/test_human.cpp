@@ -7,10 +7,12 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <iostream>
 
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -62,13 +64,13 @@ std::vector<Comparison> queries(std::int64_t base, int n) {
 
 // Runs a terminal teacher on `keys` written into a pipe (closed afterwards).
 FeedbackSession runTerminal(const std::filesystem::path& log, std::span<const Comparison> q, const std::string& keys,
-                            std::string* screen = nullptr) {
+                            std::string* screen = nullptr, std::optional<SceneCircle> target = std::nullopt) {
   int fds[2];
   REQUIRE(::pipe(fds) == 0);
   REQUIRE(::write(fds[1], keys.data(), keys.size()) == static_cast<ssize_t>(keys.size()));
   ::close(fds[1]);
   std::ostringstream out;
-  TerminalTeacher t(sceneFunction(PointMass{}), out, {.inputFd = fds[0], .logPath = log, .budget = 12});
+  TerminalTeacher t(sceneFunction(PointMass{}), out, {.inputFd = fds[0], .logPath = log, .budget = 12, .target = target});
   Rng rng(1);
   FeedbackSession fb = t.labelSession(q, rng);
   ::close(fds[0]);
@@ -273,4 +275,36 @@ TEST_CASE("TerminalTeacher: the end of the input is no answer - a half-answered 
   TerminalTeacherOptions bad;
   bad.inputFd = -1;
   CHECK_THROWS_WITH(TerminalTeacher(noScenes(), std::cout, bad), Contains("inputFd"));
+}
+
+TEST_CASE("TerminalTeacher: the task's target is drawn (G) when given, left out when hidden", "[human]") {
+  const PointMass env;
+  const std::optional<SceneCircle> target = taskTarget(env);  // the evaluation goal, upper left
+  REQUIRE(target);
+  REQUIRE(target->center.x() < -0.1);
+  REQUIRE(target->center.y() > 0.1);
+  // Two moves in the lower right, away from the target, so no mark of theirs covers it.
+  const std::vector<Comparison> q = {{line({0.05, -0.25}, {0.25, -0.05}, 100), line({0.25, -0.25}, {0.05, -0.05}, 105)}};
+  auto gs = [](const std::string& screen) { return std::count(screen.begin(), screen.end(), 'G'); };
+  std::string shown, hidden;
+  runTerminal(freshFile("terminal_target.jsonl"), q, "1", &shown, target);
+  runTerminal(freshFile("terminal_no_target.jsonl"), q, "1", &hidden);
+  CHECK_THAT(shown, Contains("G+ target"));
+  CHECK(gs(shown) == 3);  // one in each plot, one in the legend
+  CHECK_THAT(hidden, !Contains("target"));
+  CHECK(gs(hidden) == 0);
+  // Where: the plot cell of the goal in the (unzoomed) arena.
+  const auto scenes = segmentScenes(q[0].first, sceneFunction(env));
+  const auto plot = textPlot(scenes, 30, 15, target);
+  CHECK_THAT(plot.front(), !Contains("zoom"));
+  std::size_t row = 99, col = 99;
+  for (std::size_t r = 0; r < plot.size(); ++r)
+    if (const auto c = plot[r].find('G'); c != std::string::npos) row = r, col = c;
+  REQUIRE(row < plot.size());
+  const Eigen::Vector2d lo = scenes.front().lower, hi = scenes.front().upper;
+  CHECK(std::abs((static_cast<double>(col) + 0.5) / 30 - (target->center.x() - lo.x()) / (hi.x() - lo.x())) <= 1.0 / 30);
+  CHECK(std::abs((static_cast<double>(row) + 0.5) / 15 - (hi.y() - target->center.y()) / (hi.y() - lo.y())) <= 1.0 / 15);
+  TerminalTeacherOptions bad;
+  bad.target = SceneCircle{Eigen::Vector2d(std::nan(""), 0.0), 0.05, "goal"};
+  CHECK_THROWS_WITH(TerminalTeacher(noScenes(), std::cout, bad), Contains("target"));
 }

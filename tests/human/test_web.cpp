@@ -4,10 +4,19 @@
 // poll, a second tab, oversized bodies).
 #include <catch2/catch.hpp>
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <memory>
 #include <string>
 #include <thread>
 #include <vector>
@@ -66,6 +75,7 @@ WebTeacherOptions handlerOnly(const std::filesystem::path& log, std::string toke
   WebTeacherOptions o;
   o.serve = false;
   o.logPath = log;
+  o.requireToken = !token.empty();  // no token only where the test says so
   o.token = std::move(token);
   o.budget = 9;
   return o;
@@ -84,11 +94,14 @@ WebRequest post(std::string path, std::string body, std::string token = "") {
   r.path = std::move(path);
   r.body = std::move(body);
   r.token = std::move(token);
+  r.contentType = "application/json";
   return r;
 }
 
 json state(WebTeacher& t, std::string token = "") {
-  const WebResponse r = t.handle(get("/api/state", std::move(token)));
+  WebRequest req = get("/api/state", std::move(token));
+  req.host = "127.0.0.1:" + std::to_string(t.port());  // a served teacher refuses a request without Host
+  const WebResponse r = t.handle(req);
   REQUIRE(r.status == 200);
   return json::parse(r.body);
 }
@@ -103,6 +116,14 @@ json waitForComparison(WebTeacher& t, std::size_t index, std::string token = "")
   FAIL("comparison " << index << " never appeared");
   return {};
 }
+
+// Closes the teacher when the test leaves its scope, also through a failed REQUIRE: declared
+// after a std::async running labelSession(), it wakes that session (IoError) before the
+// future's destructor waits for it, so a failing test fails instead of hanging.
+struct CloseOnExit {
+  WebTeacher& teacher;
+  ~CloseOnExit() { teacher.close(); }
+};
 
 std::string answerBody(const std::string& id, const std::string& label) {
   return json{{"id", id}, {"label", label}}.dump();
@@ -133,6 +154,7 @@ TEST_CASE("WebTeacher handlers: the page, a whole session in order, bad input ch
     Rng rng(1);
     return teacher.labelSession(q, rng);
   });
+  CloseOnExit close_teacher{teacher};
   json s = waitForComparison(teacher, 0);
   const std::string id0 = s["comparison"]["id"];
   CHECK(s["session"] == 0);
@@ -142,9 +164,9 @@ TEST_CASE("WebTeacher handlers: the page, a whole session in order, bad input ch
   const std::string dumped = s.dump();
   CHECK(dumped.find("0.123456") == std::string::npos);
   CHECK(dumped.find("0.987654") == std::string::npos);
-  CHECK(dumped.find("goal") == std::string::npos);
   CHECK(dumped.find("reward") == std::string::npos);
   const json& left = s["comparison"]["left"];
+  CHECK(left["goal"].is_null());  // no target given: none drawn
   CHECK(left["drawable"] == true);
   REQUIRE(left["frames"].size() == 6);
   CHECK(left["frames"][0]["bodies"][0][0].get<double>() == Approx(-0.2));
@@ -234,6 +256,7 @@ TEST_CASE("WebTeacher: a restart asks only what the log does not hold - close() 
       Rng rng(1);
       return first.labelSession(q, rng);
     });
+    CloseOnExit close_first{first};
     const json s = waitForComparison(first, 0);
     CHECK(s["comparison"]["left"]["drawable"] == false);
     REQUIRE(first.handle(post("/api/answer", answerBody(s["comparison"]["id"], "left"))).status == 200);
@@ -246,6 +269,7 @@ TEST_CASE("WebTeacher: a restart asks only what the log does not hold - close() 
     Rng rng(1);
     return second.labelSession(q, rng);
   });
+  CloseOnExit close_second{second};
   json s = waitForComparison(second, 1);  // comparison 0 is not asked again
   CHECK(s["session"] == 0);
   CHECK(s["sessionAnswered"] == 1);
@@ -263,6 +287,7 @@ TEST_CASE("WebTeacher: a restart asks only what the log does not hold - close() 
     Rng r2(1);
     return third.labelSession(queries(900, 2), r2);
   });
+  CloseOnExit close_third{third};
   s = waitForComparison(third, 0);
   CHECK(s["session"] == 1);
   CHECK(s["totalAnswered"] == 3);
@@ -311,6 +336,7 @@ TEST_CASE("WebTeacher over HTTP on 127.0.0.1: token, long poll, two tabs, bad re
     Rng rng(1);
     return teacher.labelSession(q, rng);
   });
+  CloseOnExit close_teacher{teacher};
   // A long poll from the first state returns once the session opens.
   auto polled = tab1.Get(("/api/state?since=" + std::to_string(v0) + "&wait=8000").c_str(), auth);
   REQUIRE(polled);
@@ -358,4 +384,313 @@ TEST_CASE("WebTeacher over HTTP on 127.0.0.1: token, long poll, two tabs, bad re
   CHECK(labels.get().labels == std::vector<Label>{Label::FirstPreferred, Label::SecondPreferred});
   teacher.close();
   CHECK(!httplib::Client("127.0.0.1", teacher.port()).Get("/"));
+}
+
+// ---- nobody in: token, Host, Origin, content type, port, slow and idle connections, target ----
+
+namespace {
+
+// A raw TCP connection to 127.0.0.1:port (for requests a well-behaved client never sends).
+struct RawConnection {
+  int fd = -1;
+  explicit RawConnection(int port) {
+    fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_port = htons(static_cast<std::uint16_t>(port));
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    if (fd < 0 || ::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+      if (fd >= 0) ::close(fd);
+      fd = -1;
+    }
+  }
+  ~RawConnection() {
+    if (fd >= 0) ::close(fd);
+  }
+  RawConnection(const RawConnection&) = delete;
+  RawConnection& operator=(const RawConnection&) = delete;
+  bool send(std::string_view s) const { return ::send(fd, s.data(), s.size(), MSG_NOSIGNAL) == static_cast<ssize_t>(s.size()); }
+  // Waits up to `ms` for the server to close the connection (any response bytes are read and
+  // dropped); true when it did.
+  bool closedWithin(int ms) const {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(ms);
+    char buf[512];
+    while (std::chrono::steady_clock::now() < end) {
+      pollfd p{fd, POLLIN, 0};
+      if (::poll(&p, 1, 20) > 0) {
+        const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
+        if (n <= 0) return true;
+      }
+    }
+    return false;
+  }
+};
+
+WebTeacherOptions served(const std::filesystem::path& log) {
+  WebTeacherOptions o;
+  o.port = 0;
+  o.logPath = log;
+  o.maxWaitMs = 3000;
+  return o;
+}
+
+httplib::Headers with(const WebTeacher& t, httplib::Headers h = {}) {
+  h.emplace("X-Metapref-Token", t.token());
+  return h;
+}
+
+}  // namespace
+
+TEST_CASE("WebTeacher: every run gets a random token by default, printed in the URL", "[human][web][security]") {
+  WebTeacher a(noScenes(), served({})), b(noScenes(), served({}));
+  CHECK(a.token().size() == 32);
+  CHECK(a.token().find_first_not_of("0123456789abcdef") == std::string::npos);
+  CHECK(a.token() != b.token());  // not from a seeded generator: two teachers never share it
+  CHECK(a.url() == "http://127.0.0.1:" + std::to_string(a.port()) + "/?token=" + a.token());
+  httplib::Client c("127.0.0.1", a.port());
+  auto none = c.Get("/api/state");
+  REQUIRE(none);
+  CHECK(none->status == 401);
+  auto other = c.Get("/api/state", with(b));
+  REQUIRE(other);
+  CHECK(other->status == 401);
+  auto ok = c.Get("/api/state", with(a));
+  REQUIRE(ok);
+  CHECK(ok->status == 200);
+  // Serving without a token is only for loopback addresses; bad hosts and tokens are refused early.
+  WebTeacherOptions o;
+  o.serve = false;
+  o.requireToken = false;
+  o.host = "0.0.0.0";
+  CHECK_THROWS_WITH(WebTeacher(noScenes(), o), Contains("host") && Contains("loopback") && Contains("0.0.0.0"));
+  o.host = "::";
+  CHECK_THROWS_WITH(WebTeacher(noScenes(), o), Contains("every interface"));
+  o.host = "192.168.1.20";
+  CHECK_THROWS_AS(WebTeacher(noScenes(), o), InvalidArgument);
+  o.host = "::1";
+  CHECK_NOTHROW(WebTeacher(noScenes(), o));
+  o.token = "given";
+  CHECK_THROWS_WITH(WebTeacher(noScenes(), o), Contains("requireToken"));
+  o = {};
+  o.serve = false;
+  o.host = "not-an-address";
+  CHECK_THROWS_WITH(WebTeacher(noScenes(), o), Contains("host") && Contains("not-an-address"));
+  o.host = "0.0.0.0";  // with a token: allowed
+  CHECK_NOTHROW(WebTeacher(noScenes(), o));
+  for (const char* t : {"a b", "a&b", "x#y", "t%41", "\xc3\xa9"}) {
+    o.token = t;
+    CHECK_THROWS_WITH(WebTeacher(noScenes(), o), Contains("token"));
+  }
+}
+
+TEST_CASE("WebTeacher over HTTP: another origin, another Host (DNS rebinding) and non-JSON POSTs are refused",
+          "[human][web][security]") {
+  const auto log = freshFile("origin.jsonl");
+  WebTeacher teacher(sceneFunction(PointMass{}), served(log));
+  const int port = teacher.port();
+  const std::string self = "127.0.0.1:" + std::to_string(port);
+  httplib::Client c("127.0.0.1", port);
+  c.set_read_timeout(5, 0);
+  const auto q = queries(70, 1);
+  auto labels = std::async(std::launch::async, [&] {
+    Rng rng(1);
+    return teacher.labelSession(q, rng);
+  });
+  CloseOnExit close_teacher{teacher};
+  const json s = waitForComparison(teacher, 0, teacher.token());
+  const std::string id = s["comparison"]["id"];
+
+  // A page elsewhere: `fetch(url, {method: "POST", mode: "no-cors"})` sends text/plain and its Origin.
+  auto stop = c.Post("/api/stop", with(teacher, {{"Origin", "http://evil.example"}}), "", "text/plain");
+  REQUIRE(stop);
+  CHECK(stop->status == 403);
+  auto answer = c.Post("/api/answer", with(teacher, {{"Origin", "http://evil.example"}}), answerBody(id, "left"),
+                       "text/plain");
+  REQUIRE(answer);
+  CHECK(answer->status == 403);
+  auto nullOrigin = c.Post("/api/answer", with(teacher, {{"Origin", "null"}}), answerBody(id, "left"), "application/json");
+  REQUIRE(nullOrigin);
+  CHECK(nullOrigin->status == 403);
+  // Even with the token, only JSON is accepted (415; a multipart body that is not one is
+  // refused by cpp-httplib's parser first, 400).
+  for (const char* type : {"text/plain", "text/plain;charset=UTF-8", "application/x-www-form-urlencoded", "",
+                           "application/jsonp", "multipart/form-data; boundary=x"}) {
+    INFO("Content-Type: " << type);
+    const bool multipart = std::string(type).rfind("multipart/", 0) == 0;
+    auto r = c.Post("/api/answer", with(teacher), answerBody(id, "left"), type);
+    REQUIRE(r);
+    CHECK((r->status == 415 || (multipart && r->status == 400)));
+    auto st = c.Post("/api/stop", with(teacher), "{}", type);
+    REQUIRE(st);
+    CHECK((st->status == 415 || (multipart && st->status == 400)));
+  }
+  // DNS rebinding: the attacker's name resolves to 127.0.0.1, the browser sends it as Host.
+  for (const std::string& host : {"evil.example:" + std::to_string(port), std::string("evil.example"),
+                                 "127.0.0.1:" + std::to_string(port + 1 > 65535 ? 1 : port + 1), std::string("127.0.0.1")}) {
+    INFO("Host: " << host);
+    auto page = c.Get("/", {{"Host", host}});
+    REQUIRE(page);
+    CHECK(page->status == 403);
+    auto st = c.Get("/api/state", with(teacher, {{"Host", host}}));
+    REQUIRE(st);
+    CHECK(st->status == 403);
+  }
+  CHECK(HumanLabelLog(log).answeredCount() == 0);
+  CHECK(!HumanLabelLog(log).stopped());
+  CHECK(labels.wait_for(std::chrono::milliseconds(0)) == std::future_status::timeout);
+
+  // The page itself: Host this server (also as localhost), Origin the same.
+  for (const std::string& host : {self, "localhost:" + std::to_string(port), "LOCALHOST:" + std::to_string(port)}) {
+    auto st = c.Get("/api/state", with(teacher, {{"Host", host}, {"Origin", "http://" + host}}));
+    REQUIRE(st);
+    CHECK(st->status == 200);
+  }
+  auto ok = c.Post("/api/answer", with(teacher, {{"Origin", "http://" + self}}), answerBody(id, "right"),
+                   "application/json; charset=utf-8");
+  REQUIRE(ok);
+  CHECK(ok->status == 200);
+  CHECK(labels.get().labels == std::vector<Label>{Label::SecondPreferred});
+  auto st = c.Post("/api/stop", with(teacher, {{"Origin", "http://" + self}}), "{}", "application/json");
+  REQUIRE(st);
+  CHECK(st->status == 200);
+}
+
+TEST_CASE("WebTeacher: a port in use is refused with a clear error, never shared", "[human][web][security]") {
+  WebTeacher first(noScenes(), served({}));
+  WebTeacherOptions o = served({});
+  o.port = first.port();
+  CHECK_THROWS_WITH(WebTeacher(noScenes(), o), Contains(std::to_string(first.port())) && Contains("in use"));
+  // The first run keeps every request.
+  httplib::Client c("127.0.0.1", first.port());
+  for (int i = 0; i < 6; ++i) {
+    auto r = c.Get("/api/state", with(first));
+    REQUIRE(r);
+    CHECK(r->status == 200);
+  }
+}
+
+TEST_CASE("WebTeacher: slow-loris and idle connections and many long polls never hold up the page",
+          "[human][web][security]") {
+  WebTeacherOptions o = served({});
+  // Requests must arrive within 3 s; the long polls wait longer (3.5 s) and are not cut.
+  o.requestTimeoutMs = 3000;
+  o.maxWaitMs = 3500;
+  WebTeacher teacher(noScenes(), o);
+  const int port = teacher.port();
+  const auto t0 = std::chrono::steady_clock::now();
+  auto ms = [](auto d) { return std::chrono::duration_cast<std::chrono::milliseconds>(d).count(); };
+  // 12 slow-loris connections (a header started, never finished), 12 idle ones, one that drips
+  // a header byte every 150 ms (each read is quick: only the whole request's deadline stops it).
+  std::vector<std::unique_ptr<RawConnection>> loris, idle;
+  for (int i = 0; i < 12; ++i) {
+    loris.push_back(std::make_unique<RawConnection>(port));
+    REQUIRE(loris.back()->fd >= 0);
+    REQUIRE(loris.back()->send("GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\nX-Slow: "));
+    idle.push_back(std::make_unique<RawConnection>(port));
+    REQUIRE(idle.back()->fd >= 0);
+  }
+  RawConnection drip(port);
+  REQUIRE(drip.fd >= 0);
+  // The 25 handshakes all completed at once: cpp-httplib's accept queue of 5 dropped the rest,
+  // which the kernel retried 1 and 3 s later.
+  CHECK(ms(std::chrono::steady_clock::now() - t0) < 900);
+  std::atomic<bool> dripping = true;
+  std::thread dripper([&] {
+    drip.send("GET /api/state HTTP/1.1\r\nHost: 127.0.0.1:" + std::to_string(port) + "\r\nX-Drip: ");
+    while (dripping && drip.send("a")) std::this_thread::sleep_for(std::chrono::milliseconds(150));
+  });
+  // 12 long polls waiting for a change that does not come.
+  std::vector<std::future<httplib::Result>> polls;
+  for (int i = 0; i < 12; ++i)
+    polls.push_back(std::async(std::launch::async, [&] {
+      httplib::Client c("127.0.0.1", port);
+      c.set_read_timeout(10, 0);
+      auto first = c.Get("/api/state", with(teacher));
+      if (!first || first->status != 200) return first;
+      const auto v = json::parse(first->body)["version"].get<std::uint64_t>();
+      return c.Get(("/api/state?since=" + std::to_string(v) + "&wait=3500").c_str(), with(teacher));
+    }));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  // A plain request answers at once.
+  for (int i = 0; i < 3; ++i) {
+    httplib::Client c("127.0.0.1", port);
+    const auto start = std::chrono::steady_clock::now();
+    auto r = c.Get("/");
+    REQUIRE(r);
+    CHECK(r->status == 200);
+    auto s = c.Get("/api/state", with(teacher));
+    REQUIRE(s);
+    CHECK(s->status == 200);
+    const auto took = ms(std::chrono::steady_clock::now() - start);
+    INFO("two requests beside 37 slow, idle and long-polling connections took " << took << " ms");
+    // Well before the slow connections are cut (3 s), so not waiting for that; before the fix:
+    // 9 s beside 10 long polls, over 60 s beside 8 slow-loris connections.
+    CHECK(took < 1500);
+  }
+  // The slow and the idle connections are cut once their request is 3 s overdue (the drip too,
+  // though each of its bytes comes in time); the long polls are not (a handler is running).
+  CHECK(loris.front()->closedWithin(8000));
+  CHECK(drip.closedWithin(8000));
+  const auto cutAfter = ms(std::chrono::steady_clock::now() - t0);
+  INFO("cut after " << cutAfter << " ms");
+  CHECK(cutAfter >= 2700);  // by the deadline, not at once
+  for (auto& c : loris) CHECK(c->closedWithin(3000));
+  for (auto& c : idle) CHECK(c->closedWithin(3000));
+  dripping = false;
+  dripper.join();
+  for (auto& p : polls) {
+    auto r = p.get();
+    REQUIRE(r);
+    CHECK(r->status == 200);
+  }
+  // close() does not wait for connections that are still sending.
+  RawConnection late(port);
+  REQUIRE(late.send("GET / HTTP/1.1\r\n"));
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  const auto closing = std::chrono::steady_clock::now();
+  teacher.close();
+  CHECK(ms(std::chrono::steady_clock::now() - closing) < 2500);  // not its 3 s deadline
+}
+
+TEST_CASE("WebTeacher and textPlot: the task's target is shown when given, never a reward", "[human][web]") {
+  const PointMass env;
+  const auto target = taskTarget(env);
+  REQUIRE(target.has_value());
+  WebTeacherOptions o = handlerOnly({});
+  o.target = target;
+  WebTeacher teacher(sceneFunction(env), o);
+  const auto q = queries(10, 1);
+  auto labels = std::async(std::launch::async, [&] {
+    Rng rng(1);
+    return teacher.labelSession(q, rng);
+  });
+  CloseOnExit close_teacher{teacher};
+  const json s = waitForComparison(teacher, 0);
+  for (const char* side : {"left", "right"}) {
+    const json& g = s["comparison"][side]["goal"];
+    REQUIRE(g.is_array());
+    CHECK(g[0].get<double>() == target->center.x());
+    CHECK(g[1].get<double>() == target->center.y());
+    CHECK(g[2].get<double>() == target->radius);
+  }
+  CHECK(s.dump().find("0.987654") == std::string::npos);  // the segments' true rewards
+  REQUIRE(teacher.handle(post("/api/answer", answerBody(s["comparison"]["id"], "skip"))).status == 200);
+  labels.get();
+  CHECK_THAT(std::string(kWebTeacherPage), Contains("d.goal"));
+
+  // The text plot: `G` at the target; the zoom on a short path keeps it in view.
+  const Segment seg = line({0.05, 0.05}, {0.06, 0.055}, 0);
+  const std::vector<Scene> scenes = segmentScenes(seg, sceneFunction(env));
+  auto count = [](const std::vector<std::string>& grid, char c) {
+    std::size_t n = 0;
+    for (const auto& row : grid) n += static_cast<std::size_t>(std::count(row.begin(), row.end(), c));
+    return n;
+  };
+  const auto hidden = textPlot(scenes, 30, 15);
+  CHECK(count(hidden, 'G') == 0);
+  const auto shown = textPlot(scenes, 30, 15, target);
+  CHECK(count(shown, 'G') == 1);
+  CHECK(count(shown, 'S') == 1);
+  CHECK(count(shown, 'E') == 1);
+  CHECK_THAT(hidden.front(), Contains("zoom"));  // the lone short path alone is magnified
 }

@@ -39,6 +39,13 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   _metapref_bad(unknown_method "--method" --method dagger)
   _metapref_bad(unknown_teacher "--teacher" --teacher bob)
   _metapref_bad(web_teacher_sac "--teacher web: --method sac asks no queries" --teacher web --method sac)
+  if(TARGET metapref_human)
+    # Checked before any work or file (no run folder is left): the server's flags.
+    _metapref_bad(web_bad_host "--teacher web: .*host.*evil.example" --teacher web --method pebble --host evil.example)
+    _metapref_bad(web_bad_token "--teacher web: .*token" --teacher web --method pebble --token "a b")
+    _metapref_bad(web_no_token_everywhere "--teacher web: .*host.*loopback.*0\\.0\\.0\\.0" --teacher web
+                  --method pebble --no-token --host 0.0.0.0)
+  endif()
   _metapref_bad(unknown_sampler "--sampler" --sampler best)
   _metapref_bad(zero_budget "--queries: expected >= 1, got 0" --method pebble --queries 0)
   _metapref_bad(negative_budget "--queries: expected >= 1, got -4" --method pebble --queries -4)

@@ -18,8 +18,10 @@
  *    (x, y, vx, vy) and the reacher (q1, q2, qd1, qd2) - the observation pins the state down and
  *    the scene is env.setState([obs, 0]).scene().
  * Any other environment gets no scene, and the teachers show a message instead of a drawing.
- * The goal is always removed: a person labelling for an unknown task judges the behaviour and
- * never reads the answer off the screen.
+ * The rebuilt scenes never hold the goal.  The task's target is drawn apart from them, when a
+ * teacher is given one (`taskTarget(env)`, the goal of env.scene()): the paper's interface
+ * showed the person the goal (in red); the agent never sees it.  A teacher given none (a flag
+ * may hide it) shows the behaviour alone.
  *
  * `segmentScenes()` places the steps of one segment in one frame: scenes whose frame moves
  * (Scene::frameVelocity, the cheetah's unobserved x) are shifted by the velocity integrated
@@ -33,7 +35,9 @@
  * moves less than 15% of the arena is shown magnified around its path, marked "zoom xN" in the
  * top-left corner):
  *   `#` walls, `.` the path of the first body, `S` / `E` its first and last position,
- *   `a`..`d` the links at four times through the segment (`d` the last), `o` bodies at the end.
+ *   `a`..`d` the links at four times through the segment (`d` the last), `o` bodies at the end,
+ *   `G` the centre and `+` the disc of the target when one is given (the zoom then keeps it in
+ *   view, so the person sees where the path heads).
  * Walls and links are clipped to the view (the cheetah's ground line is long).
  */
 #ifndef METAPREF_TEACHER_RENDER_HPP
@@ -106,6 +110,15 @@ SceneFunction sceneFunction(const Env& env) {
     }
     return copy.scene().withoutGoal();
   };
+}
+
+/**
+ * The task's target as a person is shown it: the goal disc of env.scene() at the current task,
+ * std::nullopt for a task without one (the cheetah's target speed).
+ */
+template <Environment Env>
+std::optional<SceneCircle> taskTarget(const Env& env) {
+  return env.scene().goal;
 }
 
 //! A SceneFunction that never draws anything (the teachers show a message).
@@ -206,9 +219,11 @@ inline std::vector<Scene> segmentScenes(const Segment& segment, const SceneFunct
 
 /**
  * A width x height character drawing of a segment's scenes (see the file comment for the
- * symbols).  An empty `scenes` gives a box with "(no drawing for this task)".
+ * symbols), with the task's `target` when given.  An empty `scenes` gives a box with
+ * "(no drawing)".
  */
-inline std::vector<std::string> textPlot(const std::vector<Scene>& scenes, int width = 30, int height = 15) {
+inline std::vector<std::string> textPlot(const std::vector<Scene>& scenes, int width = 30, int height = 15,
+                                         const std::optional<SceneCircle>& target = std::nullopt) {
   constexpr std::string_view where = "metapref::textPlot()";
   detail::checkRange(where, "width", width, 12, 400);
   detail::checkRange(where, "height", height, 3, 200);
@@ -232,6 +247,10 @@ inline std::vector<std::string> textPlot(const std::vector<Scene>& scenes, int w
     }
     pmin = pmin.cwiseMin(s.bodies.front().center);
     pmax = pmax.cwiseMax(s.bodies.front().center);
+  }
+  if (target && target->center.allFinite()) {  // the zoom keeps the target in view
+    pmin = pmin.cwiseMin(target->center);
+    pmax = pmax.cwiseMax(target->center);
   }
   const double arena = (hi - lo).maxCoeff();
   if (!anyLinks && allBodies && arena > 0) {
@@ -258,6 +277,15 @@ inline std::vector<std::string> textPlot(const std::vector<Scene>& scenes, int w
     for (int i = 0; i <= n; ++i) put(a + (b - a) * (static_cast<double>(i) / n), c);
   };
   for (const SceneSegment& w : scenes.front().walls) line(w.from, w.to, '#');
+  if (target && target->center.allFinite()) {
+    for (int row = 0; row < height; ++row)
+      for (int col = 0; col < width; ++col) {
+        const Eigen::Vector2d p(lo.x() + (col + 0.5) / width * span.x(), lo.y() + (height - 1 - row + 0.5) / height * span.y());
+        if ((p - target->center).norm() <= target->radius)
+          grid[static_cast<std::size_t>(row)][static_cast<std::size_t>(col)] = '+';
+      }
+    put(target->center, 'G');
+  }
   for (const Scene& s : scenes)
     if (!s.bodies.empty()) put(s.bodies.front().center, '.');
   const std::size_t n = scenes.size();

@@ -26,6 +26,7 @@
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <ostream>
 #include <span>
 #include <string>
@@ -47,6 +48,7 @@ struct TerminalTeacherOptions {
   int plotWidth = 30;               //!< characters per plot
   int plotHeight = 15;              //!< rows per plot
   bool clearScreen = true;          //!< ANSI clear before each comparison
+  std::optional<SceneCircle> target;  //!< the task's target drawn for the person (std::nullopt: hidden)
 
   void validate() const {
     constexpr std::string_view where = "metapref::TerminalTeacherOptions::validate()";
@@ -54,6 +56,8 @@ struct TerminalTeacherOptions {
     if (budget < 0) detail::fail(where, "budget", ">= 0", budget);
     detail::checkRange(where, "plotWidth", plotWidth, 12, 400);
     detail::checkRange(where, "plotHeight", plotHeight, 3, 200);
+    if (target && (!target->center.allFinite() || !std::isfinite(target->radius) || target->radius < 0))
+      detail::fail(where, "target", "a finite centre and radius >= 0", target->center.transpose());
   }
 };
 
@@ -144,15 +148,16 @@ class TerminalTeacher {
   }
 
   void draw(const Comparison& q, std::int64_t session, std::int64_t index, std::int64_t n) {
-    const auto left = textPlot(segmentScenes(q.first, scenes_), options_.plotWidth, options_.plotHeight);
-    const auto right = textPlot(segmentScenes(q.second, scenes_), options_.plotWidth, options_.plotHeight);
+    const auto left = textPlot(segmentScenes(q.first, scenes_), options_.plotWidth, options_.plotHeight, options_.target);
+    const auto right = textPlot(segmentScenes(q.second, scenes_), options_.plotWidth, options_.plotHeight, options_.target);
     if (options_.clearScreen) *out_ << "\x1b[2J\x1b[H";
     *out_ << "Session " << session + 1 << ": comparison " << index + 1 << " of " << n << " | answered "
           << log_->answeredCount();
     if (options_.budget > 0) *out_ << " of " << options_.budget;
     *out_ << " in total\n"
           << sideBySide(left, right)
-          << "S start  E end  . path  a-d poses over time  o bodies  # walls\n"
+          << "S start  E end  . path  a-d poses over time  o bodies  # walls"
+          << (options_.target ? "  G+ target" : "") << "\n"
           << "Which is better?  [1] left  [2] right  [=] about equal  [s] can't tell  [q] stop feedback\n"
           << std::flush;
   }

@@ -8,11 +8,28 @@
  * page long-polls the state and posts answers.  Every answer is appended to a HumanLabelLog
  * (teacher/human_log.hpp, fsync'ed) before it is acknowledged, and a restarted run does not ask
  * again what the log holds.  Segments are drawn from scenes rebuilt from their observations
- * (teacher/render.hpp) with the goal removed; no goal, reward or label of a simulated teacher is
- * ever put in a response.
+ * (teacher/render.hpp); the task's target is drawn only when Options::target holds it (the
+ * paper's interface showed the person the goal; the agent never sees it).  No reward or label
+ * of a simulated teacher is ever put in a response.
  *
- * API (every /api/ call needs the header `X-Metapref-Token: <token>` or `?token=<token>` when
- * Options::token is set; 401 otherwise):
+ * Nobody else in (a local server any web page the person visits could otherwise reach):
+ *  - every run has an access token: Options::token, else a random one from the operating system
+ *    (randomToken(), not a seeded generator: it is a secret), in the URL url() prints, as
+ *    notebook servers do; only Options::requireToken = false serves without one, and only on a
+ *    loopback address;
+ *  - the Host header must name this server (an IP address, localhost or Options::host, and its
+ *    port): a DNS-rebinding page's own host name is refused (403);
+ *  - a request with an Origin header must come from the page itself (Origin = http://<Host>), so
+ *    a page on another origin is refused even where the browser sends it without CORS (403);
+ *  - POSTs must be `Content-Type: application/json` (415): a cross-origin page cannot send that
+ *    without a CORS preflight, which the server never grants;
+ *  - the port must be free: a port in use (another run) is refused with IoError, never shared;
+ *  - each connection has its own thread (up to Options::maxConnections) and each request must
+ *    arrive (header and body) within Options::requestTimeoutMs (teacher/detail/connection_pool.hpp),
+ *    so slow or idle connections and long polls never hold up the page.
+ *
+ * API (every /api/ call needs the header `X-Metapref-Token: <token>` or `?token=<token>`; 401
+ * otherwise):
  *  - `GET /` the page (it takes the token from its own `?token=`);
  *  - `GET /api/state?since=V&wait=MS` the state as JSON; waits (up to MS, at most
  *    Options::maxWaitMs) until its `version` differs from V:
@@ -20,17 +37,20 @@
  *      sessionAnswered, totalAnswered, budget, stopped, curve: [[env_steps, eval_return]...],
  *      comparison: null | {id, index, left: Drawing, right: Drawing}}` with
  *    `Drawing = {drawable, lower: [x, y], upper: [x, y], walls: [[x1, y1, x2, y2, w]...],
- *      frames: [{bodies: [[x, y, r]...], links: [[x1, y1, x2, y2, w]...]}...]}`;
+ *      goal: null | [x, y, r], frames: [{bodies: [[x, y, r]...], links: [[x1, y1, x2, y2, w]...]}...]}`;
  *  - `POST /api/answer` with `{"id": "<comparison id>", "label": "left"|"right"|"equal"|"skip"}`:
  *    200 `{ok, id, label}`; 400 malformed body or label, 404 unknown id, 409 already answered
  *    (a duplicate submission) or not the comparison on screen; nothing changes on an error;
- *  - `POST /api/stop` ends feedback for the run (FeedbackSession::stop), 409 if already stopped.
+ *  - `POST /api/stop` (body `{}`) ends feedback for the run (FeedbackSession::stop), 409 if
+ *    already stopped.
  * All tabs see the same server state.  Errors are `{"error": "<message>"}`.
  */
 #ifndef METAPREF_TEACHER_WEB_HPP
 #define METAPREF_TEACHER_WEB_HPP
 
 #include <algorithm>
+#include <atomic>
+#include <cctype>
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
@@ -56,32 +76,109 @@
 #include "metapref/teacher/render.hpp"
 #include "metapref/teacher/web_page.hpp"
 
+#include <arpa/inet.h>
+#include <sys/random.h>
+#include <sys/socket.h>
+
+#include <cerrno>
+#include <cstring>
+
 // After Eigen (through the headers above): httplib.h includes <resolv.h>, whose macro `_res`
 // breaks Eigen's product kernels when Eigen comes second.
 #include <httplib.h>
 
 #include <nlohmann/json.hpp>
 
+#include "metapref/teacher/detail/connection_pool.hpp"
+
 namespace metapref {
 
+/**
+ * A random access token: 32 hexadecimal digits (128 bits) from the operating system's random
+ * source (getrandom(2)); deliberately not a seeded generator, since it is a secret.  Throws
+ * IoError when the source fails.
+ */
+inline std::string randomToken() {
+  unsigned char bytes[16];
+  std::size_t got = 0;
+  while (got < sizeof bytes) {
+    const ssize_t n = getrandom(bytes + got, sizeof bytes - got, 0);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) detail::fail<IoError>("metapref::randomToken()", std::string("getrandom failed: ") + std::strerror(errno));
+    got += static_cast<std::size_t>(n);
+  }
+  static constexpr char hex[] = "0123456789abcdef";
+  std::string t;
+  for (unsigned char b : bytes) {
+    t += hex[b >> 4];
+    t += hex[b & 15];
+  }
+  return t;
+}
+
+namespace detail {
+
+//! Whether `host` is an IPv4 or IPv6 address literal (without brackets).
+inline bool isIpLiteral(const std::string& host) {
+  unsigned char buf[sizeof(in6_addr)];
+  return inet_pton(AF_INET, host.c_str(), buf) == 1 || inet_pton(AF_INET6, host.c_str(), buf) == 1;
+}
+
+//! Whether `host` (an address literal or "localhost") is a loopback address.
+inline bool isLoopbackHost(const std::string& host) {
+  if (host == "localhost") return true;
+  in_addr v4{};
+  if (inet_pton(AF_INET, host.c_str(), &v4) == 1) return (ntohl(v4.s_addr) >> 24) == 127;
+  in6_addr v6{};
+  return inet_pton(AF_INET6, host.c_str(), &v6) == 1 && IN6_IS_ADDR_LOOPBACK(&v6);
+}
+
+//! Lower-case copy (ASCII).
+inline std::string lowerAscii(std::string s) {
+  for (char& c : s)
+    if (c >= 'A' && c <= 'Z') c = static_cast<char>(c - 'A' + 'a');
+  return s;
+}
+
+}  // namespace detail
+
 struct WebTeacherOptions {
-  std::string host = "127.0.0.1";  //!< address to listen on (loopback by default)
+  std::string host = "127.0.0.1";  //!< address to listen on: an IP address or localhost (loopback by default)
   int port = 8080;                 //!< port (0: any free port; see WebTeacher::port())
-  std::string token;               //!< access token required on every API call ("" for none)
+  std::string token;               //!< access token required on every API call ("": a random one)
+  bool requireToken = true;        //!< false: no token at all (only on a loopback host)
+  std::optional<SceneCircle> target;  //!< the task's target drawn for the person (std::nullopt: hidden)
   std::filesystem::path logPath;   //!< the JSON-lines answer log ("" keeps it in memory)
   std::filesystem::path metricsCsv; //!< a run's metrics.csv to plot ("": the addMetric() points)
   std::int64_t budget = 0;         //!< the run's whole feedback budget, for the progress line (0: unknown)
   int maxWaitMs = 10000;           //!< the longest a long poll waits
+  int requestTimeoutMs = 10000;    //!< the longest a request's header and body may take to arrive
+  int maxConnections = 256;        //!< connections served at once (more wait)
   bool serve = true;               //!< start the HTTP server (false: handlers only, for tests)
 
   void validate() const {
     constexpr std::string_view where = "metapref::WebTeacherOptions::validate()";
     detail::checkRange(where, "port", port, 0, 65535);
-    if (host.empty()) detail::fail(where, "host", "an address such as 127.0.0.1", "an empty string");
+    if (host != "localhost" && !detail::isIpLiteral(host))
+      detail::fail(where, "host", "an IP address (127.0.0.1, ::1, 0.0.0.0 ...) or localhost", "`" + host + "`");
     if (budget < 0) detail::fail(where, "budget", ">= 0", budget);
     detail::checkRange(where, "maxWaitMs", maxWaitMs, 0, 60000);
+    detail::checkRange(where, "requestTimeoutMs", requestTimeoutMs, 100, 600000);
+    detail::checkRange(where, "maxConnections", maxConnections, 1, 4096);
     for (char c : token)
-      if (c < 0x21 || c > 0x7e) detail::fail(where, "token", "printable ASCII without spaces", token);
+      if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.' || c == '~'))
+        detail::fail(where, "token", "letters, digits and - _ . ~ (it goes into the URL)", "`" + token + "`");
+    if (!requireToken && !token.empty())
+      detail::fail(where, "token", "none when requireToken is false", "`" + token + "`");
+    if (!requireToken && !detail::isLoopbackHost(host))
+      detail::fail(where, "host",
+                   "a loopback address (127.0.0.1, ::1, localhost) when no token is required: "
+                   "any machine that reaches " + host + " could answer and stop the run",
+                   "`" + host + "`" + (host == "0.0.0.0" || host == "::" ? " (every interface)" : ""));
+    if (target) {
+      if (!target->center.allFinite() || !std::isfinite(target->radius) || target->radius < 0)
+        detail::fail(where, "target", "a finite centre and radius >= 0", target->center.transpose());
+    }
   }
 };
 
@@ -92,6 +189,9 @@ struct WebRequest {
   std::map<std::string, std::string> params;  //!< query parameters
   std::string body;
   std::string token;                          //!< X-Metapref-Token header, else ?token=
+  std::string host;                           //!< Host header ("": none; then refused when serving)
+  std::string origin;                         //!< Origin header ("": none)
+  std::string contentType;                    //!< Content-Type header
 };
 
 //! What a handler answers.
@@ -134,19 +234,33 @@ class WebTeacher {
 
   /**
    * Opens the log and, unless options.serve is false, starts serving (throws IoError when the
-   * port cannot be bound).  Copies are handles to the same teacher: the server stops when the
-   * last one goes.
+   * port cannot be bound, e.g. because another run serves it).  Without options.token (and
+   * with requireToken) the teacher draws a random token: see token() and url().  Copies are
+   * handles to the same teacher: the server stops when the last one goes.
    */
   WebTeacher(SceneFunction scenes, Options options) : impl_(std::make_shared<Impl>(std::move(scenes), std::move(options))) {}
 
   //! The port being served (the chosen one when Options::port was 0).
   int port() const { return impl_->port; }
-  //! The page's address, with the token.
+  //! The page's address, with the token (IPv6 hosts in brackets).
   std::string url() const {
-    std::string u = "http://" + impl_->options.host + ":" + std::to_string(impl_->port) + "/";
+    const std::string& h = impl_->options.host;
+    std::string u = "http://";  // appends: GCC 12 warns (-Wrestrict) on "literal" + std::string
+    if (h.find(':') != std::string::npos) {
+      u += '[';
+      u += h;
+      u += ']';
+    } else {
+      u += h;
+    }
+    u += ':';
+    u += std::to_string(impl_->port);
+    u += '/';
     if (!impl_->options.token.empty()) u += "?token=" + impl_->options.token;
     return u;
   }
+  //! The access token in use ("" only with requireToken = false).
+  const std::string& token() const { return impl_->options.token; }
   const HumanLabelLog& log() const { return impl_->log; }
 
   //! Shows the queries on the page and blocks until each is answered (or feedback stops).
@@ -198,17 +312,34 @@ class WebTeacher {
     bool shuttingDown = false;
     int port = 0;
     std::unique_ptr<httplib::Server> server;
+    std::atomic<bool> listenEnded = false;  // listen_after_bind() returned
     std::thread thread;
 
     Impl(SceneFunction s, Options o) : options(std::move(o)), scenes(std::move(s)) {
       options.validate();
+      if (options.requireToken && options.token.empty()) options.token = randomToken();
+      port = options.port;
       log = HumanLabelLog(options.logPath);
       stopped = log.stopped();
       for (const auto& a : log.answers()) answeredIds.insert(idOf(a.session, a.query, a.first, a.second));
       if (!options.serve) return;
       server = std::make_unique<httplib::Server>();
       server->set_payload_max_length(64 * 1024);
+      // Each read waits at most 2 s (and the whole request at most requestTimeoutMs, below); an
+      // idle kept-alive connection is closed after 2 s.
+      server->set_read_timeout(std::chrono::milliseconds(std::min(2000, options.requestTimeoutMs)));
+      server->set_write_timeout(std::chrono::seconds(5));
+      server->set_keep_alive_timeout(2);
+      // SO_REUSEADDR only: cpp-httplib's default also sets SO_REUSEPORT, which lets a second run
+      // listen on the same port and take every other request.
+      socket_t listening = INVALID_SOCKET;  // the last socket offered to bind (the bound one on success)
+      server->set_socket_options([&listening](socket_t sock) {
+        int yes = 1;
+        setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+        listening = sock;
+      });
       auto route = [this](const httplib::Request& req, httplib::Response& res) {
+        detail::ConnectionPool::Handling handling;  // a long poll is not a slow request
         WebRequest r;
         r.method = req.method;
         r.path = req.path;
@@ -217,25 +348,53 @@ class WebTeacher {
         r.token = req.has_header("X-Metapref-Token") ? req.get_header_value("X-Metapref-Token")
                   : req.has_param("token")          ? req.get_param_value("token")
                                                     : std::string();
+        r.host = req.get_header_value("Host");
+        r.origin = req.get_header_value("Origin");
+        r.contentType = req.get_header_value("Content-Type");
         const WebResponse out = handle(r);
         res.status = out.status;
         res.set_header("Cache-Control", "no-store");
+        res.set_header("X-Content-Type-Options", "nosniff");
+        res.set_header("X-Frame-Options", "DENY");
         res.set_content(out.body, out.contentType.c_str());
       };
       server->Get(R"(/.*)", route);
       server->Post(R"(/.*)", route);
       server->Put(R"(/.*)", route);
       server->Delete(R"(/.*)", route);
+      errno = 0;
       if (options.port == 0) {
         port = server->bind_to_any_port(options.host);
         if (port < 0) port = 0;
       } else {
         port = server->bind_to_port(options.host, options.port) ? options.port : 0;
       }
-      if (port <= 0)
+      if (port <= 0) {
+        const int e = errno;
+        std::string why = e == EADDRINUSE ? "the port is in use (another run serving it?); choose another --port, or 0 for any free one"
+                          : e != 0       ? std::string(std::strerror(e))
+                                         : "the address cannot be bound";
         detail::fail<IoError>("metapref::WebTeacher::WebTeacher()",
-                              "cannot listen on " + options.host + ":" + std::to_string(options.port));
-      thread = std::thread([this] { server->listen_after_bind(); });
+                              "cannot listen on " + options.host + ":" + std::to_string(options.port) + ": " + why);
+      }
+      // A longer accept queue than cpp-httplib's 5: a burst of connections (a browser opens up to
+      // 6, plus idle ones) would otherwise have its handshakes dropped and retried 1-3 s later.
+      // listen() again on a listening socket only sets its backlog (Linux).
+      int accepting = 0;
+      socklen_t len = sizeof accepting;
+      if (listening != INVALID_SOCKET && detail::localPortOf(listening) == port &&
+          getsockopt(listening, SOL_SOCKET, SO_ACCEPTCONN, &accepting, &len) == 0 && accepting)
+        ::listen(listening, SOMAXCONN);
+      // The server owns the queue; its shutdown() (after stop()) cuts the connections that are
+      // still sending a request, so close() never waits for them.
+      server->new_task_queue = [this]() -> httplib::TaskQueue* {
+        return new detail::ConnectionPool(static_cast<std::size_t>(options.maxConnections), port,
+                                          std::chrono::milliseconds(options.requestTimeoutMs));
+      };
+      thread = std::thread([this] {
+        server->listen_after_bind();
+        listenEnded = true;
+      });
     }
     ~Impl() { close(); }
     void close() {
@@ -244,8 +403,13 @@ class WebTeacher {
         shuttingDown = true;
       }
       cv.notify_all();
-      if (server) server->stop();
-      if (thread.joinable()) thread.join();
+      if (server && thread.joinable()) {
+        // cpp-httplib's stop() does nothing before listen_after_bind() has begun (is_running()),
+        // and the accept loop would then never end: wait for it to begin (or to have failed).
+        while (!server->is_running() && !listenEnded) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        server->stop();
+        thread.join();
+      }
     }
     Impl(const Impl&) = delete;
     Impl& operator=(const Impl&) = delete;
@@ -267,11 +431,13 @@ class WebTeacher {
       cv.notify_all();
     }
 
-    static nlohmann::json drawing(const std::vector<Scene>& scenes) {
+    static nlohmann::json drawing(const std::vector<Scene>& scenes, const std::optional<SceneCircle>& target) {
       nlohmann::json d;
       d["drawable"] = !scenes.empty();
       d["frames"] = nlohmann::json::array();
       d["walls"] = nlohmann::json::array();
+      d["goal"] = nullptr;
+      if (target && !scenes.empty()) d["goal"] = {target->center.x(), target->center.y(), target->radius};
       if (scenes.empty()) {
         d["lower"] = {-1.0, -1.0};
         d["upper"] = {1.0, 1.0};
@@ -281,7 +447,7 @@ class WebTeacher {
       d["upper"] = {scenes.front().upper.x(), scenes.front().upper.y()};
       for (const SceneSegment& w : scenes.front().walls)
         d["walls"].push_back({w.from.x(), w.from.y(), w.to.x(), w.to.y(), w.width});
-      for (const Scene& s : scenes) {  // goals are never read: only bodies and links go out
+      for (const Scene& s : scenes) {  // the scenes' goals are never read: only bodies and links go out
         nlohmann::json f;
         f["bodies"] = nlohmann::json::array();
         f["links"] = nlohmann::json::array();
@@ -303,8 +469,8 @@ class WebTeacher {
       // Drawings first, outside the lock (the scenes come from the trainer's thread only).
       std::vector<Drawn> next(queries.size());
       for (std::size_t i = 0; i < queries.size(); ++i) {
-        next[i].left = drawing(segmentScenes(queries[i].first, scenes));
-        next[i].right = drawing(segmentScenes(queries[i].second, scenes));
+        next[i].left = drawing(segmentScenes(queries[i].first, scenes), options.target);
+        next[i].right = drawing(segmentScenes(queries[i].second, scenes), options.target);
         next[i].first = queries[i].first.start;
         next[i].second = queries[i].second.start;
       }
@@ -381,7 +547,50 @@ class WebTeacher {
       return diff == 0;
     }
 
+    // Whether a Host header names this server: an IP address, localhost or Options::host, with
+    // this port (a DNS-rebinding page sends its own host name).
+    bool hostAllowed(const std::string& h) const {
+      std::string name, rest;
+      if (!h.empty() && h.front() == '[') {
+        const auto close = h.find(']');
+        if (close == std::string::npos) return false;
+        name = h.substr(1, close - 1);
+        rest = h.substr(close + 1);
+      } else {
+        const auto colon = h.find(':');
+        name = h.substr(0, colon);
+        if (colon != std::string::npos) rest = h.substr(colon);
+      }
+      int p = 80;
+      if (!rest.empty()) {
+        if (rest.size() < 2 || rest.size() > 6 || rest[0] != ':') return false;
+        p = 0;
+        for (std::size_t i = 1; i < rest.size(); ++i) {
+          if (rest[i] < '0' || rest[i] > '9') return false;
+          p = 10 * p + (rest[i] - '0');
+        }
+      }
+      if (p != port) return false;
+      name = detail::lowerAscii(name);
+      return name == "localhost" || detail::isIpLiteral(name) || name == detail::lowerAscii(options.host);
+    }
+
+    // Host, Origin: who may talk to the server at all (see the file comment).
+    std::optional<WebResponse> refuseSender(const WebRequest& req) const {
+      if (req.host.empty()) {
+        if (options.serve) return error(400, "missing Host header");
+      } else if (!hostAllowed(req.host)) {
+        return error(403, "Host `" + req.host + "` is not this server; open the address printed on the terminal");
+      }
+      std::string self = "http://";
+      self += detail::lowerAscii(req.host);
+      if (!req.origin.empty() && detail::lowerAscii(req.origin) != self)
+        return error(403, "cross-origin request from `" + req.origin + "` refused");
+      return std::nullopt;
+    }
+
     WebResponse handle(const WebRequest& req) {
+      if (auto refused = refuseSender(req)) return *refused;
       const bool api = req.path.rfind("/api/", 0) == 0;
       if (!api) {
         if (req.path == "/" || req.path == "/index.html") {
@@ -392,6 +601,12 @@ class WebTeacher {
       }
       if (!options.token.empty() && !tokensEqual(req.token, options.token))
         return error(401, "missing or wrong access token (X-Metapref-Token header or ?token=)");
+      if (req.method != "GET") {
+        std::string type = detail::lowerAscii(req.contentType.substr(0, req.contentType.find(';')));
+        while (!type.empty() && (type.back() == ' ' || type.back() == '\t')) type.pop_back();
+        if (type != "application/json")
+          return error(415, "Content-Type must be application/json, got `" + req.contentType + "`");
+      }
       if (req.path == "/api/state") {
         if (req.method != "GET") return error(405, "use GET for /api/state");
         long long since = -1, wait = 0;

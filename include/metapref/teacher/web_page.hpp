@@ -3,10 +3,10 @@
  * @brief The browser teacher's single page (HTML, CSS, JavaScript, SVG drawing), as a string.
  *        MIT License.
  *
- * The page long-polls `/api/state`, draws both segments as looping SVG animations (walls,
- * the path so far, links, bodies: the server sends nothing else; a lone body that moves little
- * also gets a magnified inset), and posts answers to
- * `/api/answer`.  Keys: 1 or ArrowLeft (left is better), 2 or ArrowRight (right is better),
+ * The page long-polls `/api/state`, draws both segments as looping SVG animations (walls, the
+ * task's target in red when the server sends it, the path so far, links, bodies: the server
+ * sends nothing else; a lone body that moves little also gets a magnified inset), and posts
+ * answers to `/api/answer`.  Keys: 1 or ArrowLeft (left is better), 2 or ArrowRight (right is better),
  * = (about equal), s (can't tell: skip).  Between sessions it plots the learning curve.
  * It takes the access token from its own `?token=` and sends it as X-Metapref-Token.
  */
@@ -70,7 +70,7 @@ inline constexpr std::string_view kWebTeacherPage = R"PAGE(<!doctype html>
     <div id="curvebox"><svg id="curve" width="520" height="260" viewBox="0 0 520 260"></svg></div>
   </div>
   <div id="message"></div>
-  <footer>Each animation loops over one short piece of behaviour; the path so far is drawn as a line.
+  <footer>Each animation loops over one short piece of behaviour; the path so far is drawn as a line; a red disc marks the target, where the task has one.
     <button id="btn-stop" style="font-size:12px;padding:3px 8px;margin-left:12px">Stop giving feedback</button></footer>
 </main>
 <script>
@@ -114,6 +114,13 @@ function setupScene(svgId, d) {
   el("rect", {x: x0, y: y0, width: w, height: h, fill: "#fbfbfd", stroke: "#99a", "stroke-width": s * 0.004}, g);
   for (const [a, b, c, e, width] of d.walls)
     el("line", {x1: a, y1: b, x2: c, y2: e, stroke: "#555", "stroke-width": Math.max(width, s * 0.01), "stroke-linecap": "butt"}, g);
+  const goal = d.goal ? el("g", {class: "goal"}, g) : null;
+  if (goal) {  // the target: a red disc with a cross at its centre
+    const [gx, gy, gr] = d.goal, r = Math.max(gr, s * 0.015);
+    el("circle", {cx: gx, cy: gy, r, fill: "rgba(220,40,40,0.25)", stroke: "#d22", "stroke-width": s * 0.004}, goal);
+    el("line", {x1: gx - r, y1: gy, x2: gx + r, y2: gy, stroke: "#d22", "stroke-width": s * 0.003}, goal);
+    el("line", {x1: gx, y1: gy - r, x2: gx, y2: gy + r, stroke: "#d22", "stroke-width": s * 0.003}, goal);
+  }
   const path = el("polyline", {fill: "none", stroke: "#e08a2a", "stroke-width": s * 0.008, "stroke-linejoin": "round", points: ""}, g);
   const start = el("circle", {r: s * 0.012, fill: "none", stroke: "#e08a2a", "stroke-width": s * 0.004}, g);
   const links = el("g", {}, g), bodies = el("g", {}, g);
@@ -267,7 +274,7 @@ document.getElementById("btn-equal").onclick = () => answer("equal");
 document.getElementById("btn-skip").onclick = () => answer("skip");
 document.getElementById("btn-stop").onclick = async () => {
   if (!confirm("Stop giving feedback for the rest of this run?")) return;
-  const r = await api("/api/stop", {method: "POST"});
+  const r = await api("/api/stop", {method: "POST", headers: {"Content-Type": "application/json"}, body: "{}"});
   if (r.status !== 200) say(r.body.error || ("error " + r.status));
 };
 document.addEventListener("keydown", e => {
