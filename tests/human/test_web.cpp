@@ -678,19 +678,44 @@ TEST_CASE("WebTeacher and textPlot: the task's target is shown when given, never
   labels.get();
   CHECK_THAT(std::string(kWebTeacherPage), Contains("d.goal"));
 
-  // The text plot: `G` at the target; the zoom on a short path keeps it in view.
+  // The text plot of a short move (magnified): `G` on the edge of the view, in the target's
+  // direction (up and to the left of the path), and the same zoom as without the target.
   const Segment seg = line({0.05, 0.05}, {0.06, 0.055}, 0);
   const std::vector<Scene> scenes = segmentScenes(seg, sceneFunction(env));
-  auto count = [](const std::vector<std::string>& grid, char c) {
-    std::size_t n = 0;
-    for (const auto& row : grid) n += static_cast<std::size_t>(std::count(row.begin(), row.end(), c));
-    return n;
+  auto find = [](const std::vector<std::string>& grid, char c) {
+    std::vector<std::pair<std::size_t, std::size_t>> at;
+    for (std::size_t r = 0; r < grid.size(); ++r)
+      for (std::size_t k = 0; k < grid[r].size(); ++k)
+        if (grid[r][k] == c) at.emplace_back(r, k);
+    return at;
   };
   const auto hidden = textPlot(scenes, 30, 15);
-  CHECK(count(hidden, 'G') == 0);
+  CHECK(find(hidden, 'G').empty());
   const auto shown = textPlot(scenes, 30, 15, target);
-  CHECK(count(shown, 'G') == 1);
-  CHECK(count(shown, 'S') == 1);
-  CHECK(count(shown, 'E') == 1);
-  CHECK_THAT(hidden.front(), Contains("zoom"));  // the lone short path alone is magnified
+  CHECK_THAT(hidden.front(), Contains("zoom"));  // the lone short path is magnified
+  auto zoomOf = [](const std::string& top) {  // "zoom xN" -> "N"
+    const auto at = top.find("zoom x");
+    if (at == std::string::npos) return std::string();
+    const auto from = at + 6;
+    return top.substr(from, top.find_first_not_of("0123456789", from) - from);
+  };
+  CHECK(!zoomOf(hidden.front()).empty());
+  CHECK(zoomOf(shown.front()) == zoomOf(hidden.front()));
+  const auto g = find(shown, 'G');
+  REQUIRE(g.size() == 1);
+  REQUIRE(find(shown, 'S').size() == 1);
+  REQUIRE(find(shown, 'E').size() == 1);
+  const auto [gr, gc] = g.front();
+  const auto [sr, sc] = find(shown, 'S').front();
+  CHECK((gr == 0 || gc == 0));  // on the top or the left edge
+  CHECK(gr < sr);               // above the path
+  CHECK(gc < sc);               // left of it
+  // Unzoomed (a long move), `G` sits at the target itself.
+  const auto wide = textPlot(segmentScenes(line({0.25, -0.25}, {0.05, -0.05}, 0), sceneFunction(env)), 30, 15, target);
+  CHECK_THAT(wide.front(), !Contains("zoom"));
+  const auto w = find(wide, 'G');
+  REQUIRE(w.size() == 1);
+  const Eigen::Vector2d lo = scenes.front().lower, hi = scenes.front().upper;
+  CHECK(std::abs((static_cast<double>(w.front().second) + 0.5) / 30 - (target->center.x() - lo.x()) / (hi.x() - lo.x())) <= 1.0 / 30);
+  CHECK(std::abs((static_cast<double>(w.front().first) + 0.5) / 15 - (hi.y() - target->center.y()) / (hi.y() - lo.y())) <= 1.0 / 15);
 }

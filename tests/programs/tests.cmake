@@ -46,6 +46,22 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
     _metapref_bad(web_no_token_everywhere "--teacher web: .*host.*loopback.*0\\.0\\.0\\.0" --teacher web
                   --method pebble --no-token --host 0.0.0.0)
   endif()
+  # The person sees the task's target on the terminal by default (the legend names it), not with
+  # --hide-goal; the input is empty, so the run stops at the first comparison (exit 1).
+  set(_tiny_terminal --teacher terminal --method pebble --steps 400 --warmup 50 --pre-explore 50 --first-session 100
+      --queries 2 --per-session 2 --segment-length 10 --reward-hidden 16 --ensemble 2)
+  foreach(_case IN ITEMS target hide_goal)
+    set(_args ${_tiny_terminal})
+    set(_re "# walls +G\\+ target.*Which is better")
+    if(_case STREQUAL "hide_goal")
+      list(APPEND _args --hide-goal)
+      set(_re "# walls *\nWhich is better")
+    endif()
+    add_test(NAME programs.fewshot_pbrl.terminal_${_case}
+      COMMAND ${CMAKE_COMMAND} "-DCMD=sh;-c;exec \"$0\" \"$@\" </dev/null;${_fs};--out;${_pw}/terminal-${_case};${_args}"
+        -DEXPECT_RC=1 "-DEXPECT_REGEX=${_re}" "-DCLEAN=${_pw}/terminal-${_case}" -P ${_expect})
+    list(APPEND _tests programs.fewshot_pbrl.terminal_${_case})
+  endforeach()
   _metapref_bad(unknown_sampler "--sampler" --sampler best)
   _metapref_bad(zero_budget "--queries: expected >= 1, got 0" --method pebble --queries 0)
   _metapref_bad(negative_budget "--queries: expected >= 1, got -4" --method pebble --queries -4)

@@ -36,8 +36,8 @@
  * top-left corner):
  *   `#` walls, `.` the path of the first body, `S` / `E` its first and last position,
  *   `a`..`d` the links at four times through the segment (`d` the last), `o` bodies at the end,
- *   `G` the centre and `+` the disc of the target when one is given (the zoom then keeps it in
- *   view, so the person sees where the path heads).
+ *   `G` the centre and `+` the disc of the target when one is given (outside a zoomed view `G`
+ *   sits on the edge, in the target's direction, so the person sees where the path heads).
  * Walls and links are clipped to the view (the cheetah's ground line is long).
  */
 #ifndef METAPREF_TEACHER_RENDER_HPP
@@ -248,10 +248,6 @@ inline std::vector<std::string> textPlot(const std::vector<Scene>& scenes, int w
     pmin = pmin.cwiseMin(s.bodies.front().center);
     pmax = pmax.cwiseMax(s.bodies.front().center);
   }
-  if (target && target->center.allFinite()) {  // the zoom keeps the target in view
-    pmin = pmin.cwiseMin(target->center);
-    pmax = pmax.cwiseMax(target->center);
-  }
   const double arena = (hi - lo).maxCoeff();
   if (!anyLinks && allBodies && arena > 0) {
     const double extent = std::max((pmax - pmin).maxCoeff(), 1e-4 * arena);
@@ -284,7 +280,13 @@ inline std::vector<std::string> textPlot(const std::vector<Scene>& scenes, int w
         if ((p - target->center).norm() <= target->radius)
           grid[static_cast<std::size_t>(row)][static_cast<std::size_t>(col)] = '+';
       }
-    put(target->center, 'G');
+    // Outside a zoomed view: `G` on the edge where the ray from the view's centre c to the
+    // target leaves it, p = c + s (g - c) with s = min over axes of half-span / |g - c|.
+    const Eigen::Vector2d c = 0.5 * (lo + hi), d = target->center - c;
+    double reach = 1.0;
+    for (int k = 0; k < 2; ++k)
+      if (std::abs(d(k)) > 0.5 * span(k)) reach = std::min(reach, (1 - 1e-9) * 0.5 * span(k) / std::abs(d(k)));
+    put(c + reach * d, 'G');
   }
   for (const Scene& s : scenes)
     if (!s.bodies.empty()) put(s.bodies.front().center, '.');

@@ -157,7 +157,7 @@ class TerminalTeacher {
     *out_ << " in total\n"
           << sideBySide(left, right)
           << "S start  E end  . path  a-d poses over time  o bodies  # walls"
-          << (options_.target ? "  G+ target" : "") << "\n"
+          << (options_.target ? "  G+ target (at the edge: out of view)" : "") << "\n"
           << "Which is better?  [1] left  [2] right  [=] about equal  [s] can't tell  [q] stop feedback\n"
           << std::flush;
   }
