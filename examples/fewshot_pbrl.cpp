@@ -163,6 +163,9 @@ metapref::WebTeacherOptions webOptions(const Args& a) {
   } catch (const metapref::InvalidArgument& e) {
     throw BadArgument(std::string("--teacher web: ") + e.what());
   }
+  if (o.port != 0 && metapref::detail::portInUse(o.host, o.port))
+    throw BadArgument("--port: " + std::to_string(o.port) + " on " + o.host +
+                      " is in use (another run serving it?); choose another --port, or 0 for any free one");
   return o;
 }
 #endif

@@ -567,6 +567,15 @@ TEST_CASE("WebTeacher: a port in use is refused with a clear error, never shared
     REQUIRE(r);
     CHECK(r->status == 200);
   }
+  // The quick check fewshot_pbrl makes before any work (exit 2 instead of failing after run.json).
+  CHECK(detail::portInUse("127.0.0.1", first.port()));
+  CHECK(detail::portInUse("localhost", first.port()));
+  const int port = first.port();
+  first.close();
+  CHECK(!detail::portInUse("127.0.0.1", port));
+  o.port = port;  // free again: a new run takes it
+  WebTeacher again(noScenes(), o);
+  CHECK(again.port() == port);
 }
 
 TEST_CASE("WebTeacher: slow-loris and idle connections and many long polls never hold up the page",

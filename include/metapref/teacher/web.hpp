@@ -79,6 +79,7 @@
 #include <arpa/inet.h>
 #include <sys/random.h>
 #include <sys/socket.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
@@ -131,6 +132,38 @@ inline bool isLoopbackHost(const std::string& host) {
   if (inet_pton(AF_INET, host.c_str(), &v4) == 1) return (ntohl(v4.s_addr) >> 24) == 127;
   in6_addr v6{};
   return inet_pton(AF_INET6, host.c_str(), &v6) == 1 && IN6_IS_ADDR_LOOPBACK(&v6);
+}
+
+/**
+ * Whether `host`:`port` (an address literal or localhost, port > 0) cannot be bound because
+ * another socket has it (EADDRINUSE): a quick check before any work, with the same
+ * SO_REUSEADDR the server uses.  The server's own bind stays the real test (another program may
+ * take the port in between).
+ */
+inline bool portInUse(const std::string& host, int port) {
+  sockaddr_storage a{};
+  socklen_t len = 0;
+  const std::string h = host == "localhost" ? "127.0.0.1" : host;
+  auto& v4 = reinterpret_cast<sockaddr_in&>(a);
+  auto& v6 = reinterpret_cast<sockaddr_in6&>(a);
+  if (inet_pton(AF_INET, h.c_str(), &v4.sin_addr) == 1) {
+    v4.sin_family = AF_INET;
+    v4.sin_port = htons(static_cast<std::uint16_t>(port));
+    len = sizeof v4;
+  } else if (inet_pton(AF_INET6, h.c_str(), &v6.sin6_addr) == 1) {
+    v6.sin6_family = AF_INET6;
+    v6.sin6_port = htons(static_cast<std::uint16_t>(port));
+    len = sizeof v6;
+  } else {
+    return false;
+  }
+  const int fd = ::socket(a.ss_family, SOCK_STREAM, 0);
+  if (fd < 0) return false;
+  int yes = 1;
+  setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+  const bool inUse = ::bind(fd, reinterpret_cast<const sockaddr*>(&a), len) != 0 && errno == EADDRINUSE;
+  ::close(fd);
+  return inUse;
 }
 
 //! Lower-case copy (ASCII).
