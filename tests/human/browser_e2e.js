@@ -64,6 +64,15 @@ function fail(msg) { throw new Error(msg); }
       await tab2.waitForFunction(id => document.getElementById("comparison").dataset.id === id, lastId, { timeout: 15000 });
       const progress = await page.textContent("#progress");
       if (!progress.includes(`${i} of 6 answered`)) fail(`progress line "${progress}" lacks "${i} of 6 answered"`);
+      if (i === 0) {
+        // The task's target is drawn on both sides (a red disc in g.goal), at the same place.
+        const goals = await page.evaluate(() => ["left", "right"].map(side => {
+          const c = document.querySelector(`#${side} g.goal circle`);
+          return c ? [Number(c.getAttribute("cx")), Number(c.getAttribute("cy"))] : null;
+        }));
+        if (!goals[0] || !goals[1]) fail(`the target is not drawn: ${JSON.stringify(goals)}`);
+        if (goals[0][0] !== goals[1][0] || goals[0][1] !== goals[1][1]) fail(`the targets differ: ${JSON.stringify(goals)}`);
+      }
       if (i === 1) {
         await sleep(1200);  // let the animations run a little
         await page.screenshot({ path: path.join(outDir, "web_teacher.png") });

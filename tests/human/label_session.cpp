@@ -83,6 +83,7 @@ int main(int argc, char** argv) {
       o.logPath = dir / "human_labels.jsonl";
       o.metricsCsv = dir / "metrics.csv";
       o.budget = 6;
+      o.target = taskTarget(drawEnv);  // the page draws it (browser_e2e.js checks)
       WebTeacher web(sceneFunction(drawEnv), o);
       writeFileAtomically(dir / "port", std::to_string(web.port()));
       std::cerr << "serving " << web.url() << "\n";
