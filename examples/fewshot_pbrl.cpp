@@ -153,6 +153,7 @@ void applyFamilyDefaults(Args& a, const CLI::App& app, const metapref::FamilyDef
 #ifdef METAPREF_HAS_WEB_TEACHER
 //! --teacher web's server options (checked before any work: bad --host, --token, --no-token).
 metapref::WebTeacherOptions webOptions(const Args& a) {
+  if (a.noToken && !a.token.empty()) throw BadArgument("--no-token: expected no --token with it, got --token " + a.token);
   metapref::WebTeacherOptions o;
   o.host = a.host;
   o.port = a.port;
