@@ -172,7 +172,12 @@ metapref::WebTeacherOptions webOptions(const Args& a) {
   try {
     o.validate();
   } catch (const metapref::InvalidArgument& e) {
-    throw BadArgument(std::string("--teacher web: ") + e.what());
+    // "...::validate(): token, expected ...": named by its flag (--token, --host, --port).
+    const std::string m = e.what();
+    const std::size_t at = m.find("validate(): ");
+    const std::string field = at == std::string::npos ? "" : m.substr(at + 12, m.find(',', at) - at - 12);
+    const std::string flag = field == "token" || field == "host" || field == "port" ? "--" + field : "--teacher web";
+    throw BadArgument(flag + ": " + m);
   }
   if (o.port != 0 && metapref::detail::portInUse(o.host, o.port))
     throw BadArgument("--port: " + std::to_string(o.port) + " on " + o.host +

@@ -51,9 +51,9 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   _metapref_bad(web_teacher_sac "--teacher web: --method sac asks no queries" --teacher web --method sac)
   if(TARGET metapref_human)
     # The server's flags, checked before any work or file (these tests check the exit and message only).
-    _metapref_bad(web_bad_host "--teacher web: .*host.*evil.example" --teacher web --method pebble --host evil.example)
-    _metapref_bad(web_bad_token "--teacher web: .*token" --teacher web --method pebble --token "a b")
-    _metapref_bad(web_no_token_everywhere "--teacher web: .*host.*loopback.*0\\.0\\.0\\.0" --teacher web
+    _metapref_bad(web_bad_host "--host: .*host.*evil.example" --teacher web --method pebble --host evil.example)
+    _metapref_bad(web_bad_token "--token: .*token" --teacher web --method pebble --token "a b")
+    _metapref_bad(web_no_token_everywhere "--host: .*loopback.*0\\.0\\.0\\.0" --teacher web
                   --method pebble --no-token --host 0.0.0.0)
     _metapref_bad(web_token_and_no_token "--no-token: .*--token" --teacher web --method pebble --no-token --token abc)
   endif()
