@@ -126,6 +126,7 @@ struct Args {
   double rewardScale = 0.0;  // (family)
   double rewardShift = 0.0;  // (family)
   std::string rewardMode = "on-batch";
+  FewShot::Options fewshot;  // --fewshot-*: the adapter's stopping rule (defaults: the authors')
   std::int64_t stopAtStep = -1;  // hidden: return at this step as if killed (tests)
   std::string host = "127.0.0.1";  // --teacher web
   int port = 8080;
@@ -321,6 +322,11 @@ nlohmann::json runArguments(const Args& a, const metapref::Task& goal, std::opti
   j["reward_scale"] = a.rewardScale;
   j["reward_shift"] = a.rewardShift;
   j["reward_mode"] = a.rewardMode;
+  if (a.method == "fewshot") {  // the adapter's stopping rule (only fewshot uses it)
+    j["fewshot_target"] = a.fewshot.targetAccuracy;
+    j["fewshot_min_steps"] = a.fewshot.minInnerSteps;
+    j["fewshot_fallback_epochs"] = a.fewshot.epochsBeforeFallback;
+  }
   return j;
 }
 
@@ -496,7 +502,9 @@ int run(Args a) {
                           std::to_string(width) + " (observation + action)");
       checkArchitecture("--pretrained `" + a.pretrained.string() + "`", ModelArchitecture::of(model), c.architecture);
       if (a.method == "fewshot") {
-        fewshot.emplace(FewShot::fromCheckpoint(model, a.pretrained, PerTensorLr{}, {.threads = a.threads}));
+        FewShot::Options fo = a.fewshot;
+        fo.threads = a.threads;
+        fewshot.emplace(FewShot::fromCheckpoint(model, a.pretrained, PerTensorLr({.positive = c.positiveRates}), fo));
       } else {
         continual.emplace(model, c.theta, Continual::Options{.threads = a.threads});
       }
@@ -665,6 +673,16 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(-1e6, 1e6));
   app.add_option("--reward-mode", a.rewardMode, "on-batch (the authors') or relabel (B-Pref's)")
       ->capture_default_str()->check(CLI::IsMember({"on-batch", "relabel"}));
+  app.add_option("--fewshot-target", a.fewshot.targetAccuracy,
+                 "fewshot: the adaptation stops when an epoch's accuracy reaches it")
+      ->capture_default_str()->check(CLI::Range(0.0, 1.0));
+  app.add_option("--fewshot-min-steps", a.fewshot.minInnerSteps,
+                 "fewshot: learned-rate steps before the accuracy rule may stop (0: the authors' rule; the "
+                 "checkpoint's K restores meta-training's)")
+      ->capture_default_str()->check(CLI::Range(0, 1 << 20));
+  app.add_option("--fewshot-fallback-epochs", a.fewshot.epochsBeforeFallback,
+                 "fewshot: learned-rate epochs before the Adam fallback")
+      ->capture_default_str()->check(CLI::Range(0, 1 << 20));
   app.add_option("--stop-at-step", a.stopAtStep, "")->group("");  // hidden: stop as if killed (tests)
   return program::parseAndRun(
       "fewshot_pbrl", app, argc, argv,

@@ -3,24 +3,25 @@
  * @brief Meta-trains a reward model for a task family (MAML, second order) and writes the
  *        checkpoint that fewshot_pbrl reads.  MIT License.
  *
- *   pretrain --env NAME --out FILE [--seed N] [--outer-steps N] [--train-tasks N]
+ *   pretrain --env NAME --out FILE [--seed N] [--outer-steps N] [--train-tasks N] [--train-goals A,B,...]
  *            [--data behaviour|sac] [--steps-per-task N] [--mix U,S,C] [--noise SIGMA]
  *            [--sac-warmup N] [--sac-hidden H1,...] [--sac-batch-size B] [--episode-steps N]
  *            [--comparisons-per-task N] [--validation-comparisons N] [--segment-length K]
- *            [--reward-hidden H1,H2,...] [--ensemble E] [--inner-steps K] [--inner-lr A]
+ *            [--reward-hidden H1,H2,...] [--ensemble E] [--inner-steps K] [--inner-lr A] [--positive-rates]
  *            [--outer-lr LR] [--tasks-per-batch T] [--support S] [--query Q]
  *            [--eval-every N] [--validation-batches N] [--threads N]
  *
  * Steps:
- *  1. offline data for the family's training and validation tasks (TaskFamily::train and
- *     ::validation): either behaviour-policy rollouts (--data behaviour: uniform random, the
+ *  1. offline data for the family's training and validation tasks (TaskFamily::train, or the
+ *     goals of --train-goals instead, and ::validation): either behaviour-policy rollouts (--data behaviour: uniform random, the
  *     task's scripted expert and the other tasks' experts with Gaussian noise, weighed by --mix)
  *     or the replay data of one SAC agent per task trained on its true reward (--data sac, the
  *     paper's cheetah data, data/sac_data.hpp);
  *  2. artificial comparisons per task: random pairs of segments labelled by the authors' oracle
  *     (ScriptedTeacher, 0.99-discounted true returns);
  *  3. MAML with the exact second-order meta-gradient, K = 2 inner steps, one learned inner rate
- *     per parameter tensor (initially 1e-3), one outer Adam (1e-4) over weights and rates,
+ *     per parameter tensor (initially 1e-3; signed as the authors', or with --positive-rates
+ *     a = exp(rho), which cannot turn negative), one outer Adam (1e-4) over weights and rates,
  *     meta-batches of 4 tasks; every --eval-every steps the validation outer loss is measured on
  *     fixed validation meta-batches and the best parameters are kept;
  *  4. the best-validation parameters and rates are written atomically to --out; the checkpoint
@@ -81,6 +82,7 @@ struct Args {
   std::uint64_t seed = 0;
   std::int64_t outerSteps = 1000;
   std::int64_t trainTasks = 0;             // 0: all
+  std::vector<double> trainGoals;          // replaces the family's training tasks (flattened)
   std::string data;                        // (family) behaviour | sac
   std::int64_t stepsPerTask = 0;           // (family)
   std::int64_t comparisonsPerTask = 0;     // (family)
@@ -96,6 +98,7 @@ struct Args {
   int ensemble = 3;
   int innerSteps = 2;
   double innerLr = 1e-3;
+  bool positiveRates = false;  // a = exp(rho): rates that cannot turn negative
   double outerLr = 1e-4;
   int tasksPerBatch = 4;
   int support = 0;            // (family)
@@ -208,12 +211,34 @@ int run(const Args& a) {
                       a.env + "), got " + std::to_string(a.trainTasks));
   // Training tasks (the first --train-tasks), then the validation tasks that are not training tasks.
   std::vector<Task> tasks = family.train;
+  if (!a.trainGoals.empty()) {  // --train-goals: the user's training tasks instead of the family's
+    const std::size_t arity = family.evaluation.size();
+    if (a.trainGoals.size() % arity != 0)
+      throw BadArgument("--train-goals: expected a multiple of " + std::to_string(arity) + " numbers for " + a.env +
+                        " (" + std::to_string(arity) + " per goal), got " + std::to_string(a.trainGoals.size()));
+    if (a.trainTasks > 0) throw BadArgument("--train-goals: expected no --train-tasks with it");
+    tasks.clear();
+    AnyEnvironment probe = env;
+    for (std::size_t i = 0; i < a.trainGoals.size(); i += arity) {
+      Task t(std::vector<double>(a.trainGoals.begin() + static_cast<std::ptrdiff_t>(i),
+                                 a.trainGoals.begin() + static_cast<std::ptrdiff_t>(i + arity)));
+      try {
+        probe.setTask(t);
+      } catch (const Error& e) {
+        throw BadArgument("--train-goals: goal " + t.toString() + ": " + dynamic_cast<const std::exception&>(e).what());
+      }
+      tasks.push_back(std::move(t));
+    }
+  }
   if (a.trainTasks > 0) tasks.resize(static_cast<std::size_t>(a.trainTasks));
   const std::size_t nTrain = tasks.size();
+  const std::vector<Task> trainedGoals = tasks;
   std::size_t nValid = 0;
   for (const Task& t : family.validation) {
     bool dup = false;
-    for (const Task& u : family.train) dup = dup || u == t;
+    // (against the tasks actually trained on with --train-goals, else the family's full list)
+    const auto& trained = a.trainGoals.empty() ? family.train : trainedGoals;
+    for (const Task& u : trained) dup = dup || u == t;
     if (!dup) {
       tasks.push_back(t);
       ++nValid;
@@ -280,7 +305,10 @@ int run(const Args& a) {
   } catch (const std::filesystem::filesystem_error& e) {
     throw BadArgument("--out: cannot create the folder of `" + a.out.string() + "` (" + e.code().message() + ")");
   }
-  Trainer trainer(model, Learner({.innerSteps = a.innerSteps}, PerTensorLr({.initial = a.innerLr})), to);
+  if (a.positiveRates && !(a.innerLr > 0.0))
+    throw BadArgument("--inner-lr: expected > 0 with --positive-rates (a = exp(rho)), got " + numText(a.innerLr));
+  const PerTensorLr innerLr({.initial = a.innerLr, .positive = a.positiveRates});
+  Trainer trainer(model, Learner({.innerSteps = a.innerSteps}, innerLr), to);
 
   std::cerr << "pretrain: env " << a.env << ", " << nTrain << " training and " << nValid
             << " validation tasks, seed " << a.seed << "; collecting " << a.stepsPerTask << " transitions per task "
@@ -343,7 +371,9 @@ int run(const Args& a) {
                              {"post_adapt_query_accuracy", report.best.postAdaptQueryAccuracy}};
   side["reward_hidden"] = a.rewardHidden;
   side["ensemble"] = a.ensemble;
+  side["positive_rates"] = a.positiveRates;
   side["train_tasks"] = nTrain;
+  if (!a.trainGoals.empty()) side["train_goals"] = a.trainGoals;
   side["validation_tasks"] = nValid;
   side["data"] = a.data;
   side["steps_per_task"] = a.stepsPerTask;
@@ -394,6 +424,10 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(CLI::Range(std::int64_t{1}, std::int64_t{1} << 40));
   app.add_option("--train-tasks", a.trainTasks, "use the family's first N training tasks (0: all)")
       ->capture_default_str()->check(CLI::Range(std::int64_t{0}, std::int64_t{1} << 20));
+  app.add_option("--train-goals", a.trainGoals,
+                 "training goals instead of the family's, flattened: A1,B1,A2,B2,... (as many numbers per goal as "
+                 "--goal of fewshot_pbrl takes)")
+      ->delimiter(',');
   app.add_option("--data", a.data,
                  "offline data: behaviour (policy rollouts, --mix) or sac (SAC replay per task); " +
                      perFamily([](const FamilyDefaults& d) {
@@ -443,6 +477,8 @@ int main(int argc, char** argv) {
   app.add_option("--inner-steps", a.innerSteps, "inner steps K")->capture_default_str()->check(CLI::Range(1, 16));
   app.add_option("--inner-lr", a.innerLr, "initial per-tensor inner rate")
       ->capture_default_str()->check(CLI::Range(0.0, 10.0));
+  app.add_flag("--positive-rates", a.positiveRates,
+               "learn log rates (a = exp(rho) > 0) instead of signed rates (the authors'); needs --inner-lr > 0");
   app.add_option("--outer-lr", a.outerLr, "outer Adam learning rate")
       ->capture_default_str()->check(CLI::Range(1e-12, 10.0));
   app.add_option("--tasks-per-batch", a.tasksPerBatch, "tasks per meta-batch")

@@ -4,6 +4,9 @@
 # summary:  runs --method fewshot to the end and checks summary.json's documented keys.
 # resume:   stops a run mid-way (--stop-at-step), reruns the same command, and compares the
 #           summary and metrics.csv with an uninterrupted run (wall time excepted).
+# positive: pretrain with --positive-rates and --train-goals writes WORK/positive.ckpt (the sidecar
+#           records both), then fewshot_pbrl --method fewshot --fewshot-min-steps 2 loads it and runs
+#           to summary.json (run.json records the adapter's stopping rule).
 # family:   for -DENV=<name> (and -DGOAL0=<first goal value>): pretrain writes WORK/<name>.ckpt
 #           with the family's own defaults except tiny sizes (and --episode-steps 100, checked in
 #           the sidecar), then fewshot_pbrl --method fewshot loads it and runs to summary.json.
@@ -47,6 +50,27 @@ if(MODE STREQUAL "pretrain")
       message(FATAL_ERROR "pretrain did not write ${f}")
     endif()
   endforeach()
+elseif(MODE STREQUAL "positive")
+  set(pckpt "${WORK}/positive.ckpt")
+  file(REMOVE_RECURSE "${WORK}")
+  file(MAKE_DIRECTORY "${WORK}")
+  run_ok(${PRETRAIN} --env point_mass --out "${pckpt}" --seed 1 --outer-steps 3 --steps-per-task 300
+         --comparisons-per-task 40 --validation-comparisons 40 ${model_flags} --support 8 --query 8
+         --eval-every 2 --validation-batches 1 --positive-rates --train-goals 1,0,0,1,-0.5,0.5,0,-1)
+  file(READ "${pckpt}.json" side)
+  string(JSON pos GET "${side}" positive_rates)
+  string(JSON ntrain GET "${side}" train_tasks)
+  string(JSON g5 GET "${side}" train_goals 5)
+  if(NOT pos OR NOT ntrain EQUAL 4 OR NOT g5 EQUAL 0.5)
+    message(FATAL_ERROR "the sidecar does not record --positive-rates and --train-goals:\n${side}")
+  endif()
+  string(REPLACE "${ckpt}" "${pckpt}" pflags "${run_flags}")
+  run_ok(${FEWSHOT} ${pflags} --fewshot-min-steps 2 --out "${WORK}/positive_run")
+  file(READ "${WORK}/positive_run/run.json" rj)
+  string(JSON ms GET "${rj}" arguments fewshot_min_steps)
+  if(NOT ms EQUAL 2 OR NOT EXISTS "${WORK}/positive_run/summary.json")
+    message(FATAL_ERROR "fewshot_pbrl did not run to the end with the stopping rule recorded:\n${rj}")
+  endif()
 elseif(MODE STREQUAL "summary")
   file(REMOVE_RECURSE "${WORK}/full")
   run_ok(${FEWSHOT} ${run_flags} --out "${WORK}/full")

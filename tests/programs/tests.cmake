@@ -8,6 +8,8 @@
 #                                     message naming the argument
 #   programs.pretrain.bad.<case>      the same for pretrain
 #   programs.pretrain.tiny            a few outer steps write a checkpoint (fixture)
+#   programs.pretrain.positive_goals  --positive-rates and --train-goals: the sidecar records them and
+#                                     fewshot_pbrl --fewshot-min-steps runs on the checkpoint
 #   programs.fewshot_pbrl.summary     a tiny fewshot run writes summary.json with every key
 #   programs.fewshot_pbrl.resume      a run stopped mid-way and rerun ends as an uninterrupted one
 #   programs.family.<env>             cheetah_velocity, panda_reach, panda_push: pretrain with tiny
@@ -38,6 +40,7 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   endfunction()
   _metapref_bad(unknown_flag "--bogus" --bogus 3)
   _metapref_bad(unknown_env "--env" --env moon_lander)
+  _metapref_bad(fewshot_target "--fewshot-target" --fewshot-target 1.5)
   _metapref_bad(unknown_method "--method" --method dagger)
   _metapref_bad(unknown_teacher "--teacher" --teacher bob)
   _metapref_bad(web_teacher_sac "--teacher web: --method sac asks no queries" --teacher web --method sac)
@@ -81,6 +84,12 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
   _metapref_pretrain_bad(out_is_folder "--out: expected a file name" --env point_mass --out ${CMAKE_CURRENT_LIST_DIR})
   _metapref_pretrain_bad(train_tasks "--train-tasks: expected <= 8 \\(training tasks of cheetah_velocity\\), got 9"
                          --env cheetah_velocity --out ${_pw}/x.ckpt --train-tasks 9)
+  _metapref_pretrain_bad(train_goals_arity "--train-goals: expected a multiple of 2 numbers for point_mass"
+                         --env point_mass --out ${_pw}/x.ckpt --train-goals 1,0,0.5)
+  _metapref_pretrain_bad(train_goals_range "--train-goals: goal .*1.5" --env point_mass --out ${_pw}/x.ckpt
+                         --train-goals 1,0,1.5,0,0,1,0,-1)
+  _metapref_pretrain_bad(positive_rates_lr "--inner-lr: expected > 0 with --positive-rates" --env point_mass
+                         --out ${_pw}/x.ckpt --positive-rates --inner-lr 0)
   _metapref_pretrain_bad(cheetah_mix "--mix: cheetah_velocity has no scripted expert" --env cheetah_velocity
                          --out ${_pw}/x.ckpt --data behaviour --mix 1,1,0)
 
@@ -95,6 +104,9 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
                        FIXTURES_SETUP metapref_tiny_run)
   set_tests_properties(programs.fewshot_pbrl.resume PROPERTIES FIXTURES_REQUIRED metapref_tiny_ckpt)
   list(APPEND _tests programs.pretrain.tiny programs.fewshot_pbrl.summary programs.fewshot_pbrl.resume)
+  add_test(NAME programs.pretrain.positive_goals COMMAND ${CMAKE_COMMAND} "-DPRETRAIN=$<TARGET_FILE:pretrain>"
+    "-DFEWSHOT=${_fs}" "-DWORK=${_pw}/e2e-positive" -DMODE=positive -P ${_e2e})
+  list(APPEND _tests programs.pretrain.positive_goals)
   # Checks that need the checkpoint or the finished run.
   _metapref_bad(mismatched_checkpoint "--pretrained: .*other architecture: layer sizes" --method fewshot
                 --pretrained ${_pw}/e2e/tiny.ckpt)
