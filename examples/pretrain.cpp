@@ -3,24 +3,25 @@
  * @brief Meta-trains a reward model for a task family (MAML, second order) and writes the
  *        checkpoint that fewshot_pbrl reads.  MIT License.
  *
- *   pretrain --env NAME --out FILE [--seed N] [--outer-steps N] [--train-tasks N]
+ *   pretrain --env NAME --out FILE [--seed N] [--outer-steps N] [--train-tasks N] [--train-goals A,B,...]
  *            [--data behaviour|sac] [--steps-per-task N] [--mix U,S,C] [--noise SIGMA]
  *            [--sac-warmup N] [--sac-hidden H1,...] [--sac-batch-size B] [--episode-steps N]
  *            [--comparisons-per-task N] [--validation-comparisons N] [--segment-length K]
- *            [--reward-hidden H1,H2,...] [--ensemble E] [--inner-steps K] [--inner-lr A]
+ *            [--reward-hidden H1,H2,...] [--ensemble E] [--inner-steps K] [--inner-lr A] [--positive-rates]
  *            [--outer-lr LR] [--tasks-per-batch T] [--support S] [--query Q]
  *            [--eval-every N] [--validation-batches N] [--checkpoint-every N] [--threads N]
  *
  * Steps:
- *  1. offline data for the family's training and validation tasks (TaskFamily::train and
- *     ::validation): either behaviour-policy rollouts (--data behaviour: uniform random, the
+ *  1. offline data for the family's training and validation tasks (TaskFamily::train, or the
+ *     goals of --train-goals instead, and ::validation): either behaviour-policy rollouts (--data behaviour: uniform random, the
  *     task's scripted expert and the other tasks' experts with Gaussian noise, weighed by --mix)
  *     or the replay data of one SAC agent per task trained on its true reward (--data sac, the
  *     paper's cheetah data, data/sac_data.hpp);
  *  2. artificial comparisons per task: random pairs of segments labelled by the authors' oracle
  *     (ScriptedTeacher, 0.99-discounted true returns);
  *  3. MAML with the exact second-order meta-gradient, K = 2 inner steps, one learned inner rate
- *     per parameter tensor (initially 1e-3), one outer Adam (1e-4) over weights and rates,
+ *     per parameter tensor (initially 1e-3; signed as the authors', or with --positive-rates
+ *     a = exp(rho), which cannot turn negative), one outer Adam (1e-4) over weights and rates,
  *     meta-batches of 4 tasks; every --eval-every steps the validation outer loss is measured on
  *     fixed validation meta-batches and the best parameters are kept;
  *  4. the best-validation parameters and rates are written atomically to --out; the checkpoint
@@ -92,6 +93,7 @@ struct Args {
   std::uint64_t seed = 0;
   std::int64_t outerSteps = 1000;
   std::int64_t trainTasks = 0;             // 0: all
+  std::vector<double> trainGoals;          // replaces the family's training tasks (flattened)
   std::string data;                        // (family) behaviour | sac
   std::int64_t stepsPerTask = 0;           // (family)
   std::int64_t comparisonsPerTask = 0;     // (family)
@@ -151,6 +153,7 @@ nlohmann::json runArguments(const Args& a) {
   j["validation_batches"] = a.validationBatches;
   j["positive_rates"] = a.positiveRates;
   j["label_smoothing"] = a.labelSmoothing;
+  if (!a.trainGoals.empty()) j["train_goals"] = a.trainGoals;
   return j;
 }
 
@@ -288,12 +291,34 @@ int run(Args a) {
                       a.env + "), got " + std::to_string(a.trainTasks));
   // Training tasks (the first --train-tasks), then the validation tasks that are not training tasks.
   std::vector<Task> tasks = family.train;
+  if (!a.trainGoals.empty()) {  // --train-goals: the user's training tasks instead of the family's
+    const std::size_t arity = family.evaluation.size();
+    if (a.trainGoals.size() % arity != 0)
+      throw BadArgument("--train-goals: expected a multiple of " + std::to_string(arity) + " numbers for " + a.env +
+                        " (" + std::to_string(arity) + " per goal), got " + std::to_string(a.trainGoals.size()));
+    if (a.trainTasks > 0) throw BadArgument("--train-goals: expected no --train-tasks with it");
+    tasks.clear();
+    AnyEnvironment probe = env;
+    for (std::size_t i = 0; i < a.trainGoals.size(); i += arity) {
+      Task t(std::vector<double>(a.trainGoals.begin() + static_cast<std::ptrdiff_t>(i),
+                                 a.trainGoals.begin() + static_cast<std::ptrdiff_t>(i + arity)));
+      try {
+        probe.setTask(t);
+      } catch (const Error& e) {
+        throw BadArgument("--train-goals: goal " + t.toString() + ": " + dynamic_cast<const std::exception&>(e).what());
+      }
+      tasks.push_back(std::move(t));
+    }
+  }
   if (a.trainTasks > 0) tasks.resize(static_cast<std::size_t>(a.trainTasks));
   const std::size_t nTrain = tasks.size();
+  const std::vector<Task> trainedGoals = tasks;
   std::size_t nValid = 0;
   for (const Task& t : family.validation) {
     bool dup = false;
-    for (const Task& u : family.train) dup = dup || u == t;
+    // (against the tasks actually trained on with --train-goals, else the family's full list)
+    const auto& trained = a.trainGoals.empty() ? family.train : trainedGoals;
+    for (const Task& u : trained) dup = dup || u == t;
     if (!dup) {
       tasks.push_back(t);
       ++nValid;
@@ -541,6 +566,7 @@ int run(Args a) {
   side["label_smoothing"] = a.labelSmoothing;
   side["positive_rates"] = a.positiveRates;
   side["train_tasks"] = nTrain;
+  if (!a.trainGoals.empty()) side["train_goals"] = a.trainGoals;
   side["validation_tasks"] = nValid;
   side["data"] = a.data;
   side["steps_per_task"] = a.stepsPerTask;
@@ -592,6 +618,10 @@ int main(int argc, char** argv) {
       ->capture_default_str()->check(inRange(std::int64_t{1}, std::int64_t{1} << 40));
   app.add_option("--train-tasks", a.trainTasks, "use the family's first N training tasks (0: all)")
       ->capture_default_str()->check(inRange(std::int64_t{0}, std::int64_t{1} << 20));
+  listOption<double>(app, "--train-goals", a.trainGoals,
+                     "training goals instead of the family's, flattened: A1,B1,A2,B2,... (as many numbers per goal as "
+                     "--goal of fewshot_pbrl takes)",
+                     -1e9, 1e9);
   app.add_option("--data", a.data,
                  "offline data: behaviour (policy rollouts, --mix), sac (SAC replay per task) or a folder written by "
                  "collect_data (its data and comparisons as they are); " +
@@ -645,7 +675,8 @@ int main(int argc, char** argv) {
   app.add_option("--inner-steps", a.innerSteps, "inner steps K")->capture_default_str()->check(inRange(1, 16));
   app.add_option("--inner-lr", a.innerLr, "initial per-tensor inner rate")
       ->capture_default_str()->check(inRange(0.0, 10.0));
-  app.add_flag("--positive-rates", a.positiveRates, "learn log-rates (a = exp(rho) > 0) instead of the rates");
+  app.add_flag("--positive-rates", a.positiveRates,
+               "learn log rates (a = exp(rho) > 0) instead of signed rates (the authors'); needs --inner-lr > 0");
   app.add_option("--label-smoothing", a.labelSmoothing, "Bradley-Terry label smoothing m: targets (1 - 2m) y + m")
       ->capture_default_str()->check(inRange(0.0, 0.499999));
   app.add_option("--outer-lr", a.outerLr, "outer Adam learning rate")
