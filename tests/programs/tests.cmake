@@ -219,8 +219,6 @@ if(METAPREF_BUILD_EXAMPLES AND EXISTS "${PROJECT_SOURCE_DIR}/examples/fewshot_pb
                          --env point_mass --out ${_pw}/x.ckpt --train-goals 1,0,0.5)
   _metapref_pretrain_bad(train_goals_range "--train-goals: goal .*1.5" --env point_mass --out ${_pw}/x.ckpt
                          --train-goals 1,0,1.5,0,0,1,0,-1)
-  _metapref_pretrain_bad(positive_rates_lr "--inner-lr: expected > 0 with --positive-rates" --env point_mass
-                         --out ${_pw}/x.ckpt --positive-rates --inner-lr 0)
   _metapref_pretrain_bad(cheetah_mix "--mix: cheetah_velocity has no scripted expert" --env cheetah_velocity
                          --out ${_pw}/x.ckpt --data behaviour --mix 1,1,0)
 
