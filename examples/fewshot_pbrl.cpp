@@ -531,22 +531,6 @@ int run(Args a) {
                       std::to_string(a.segmentLength));
   options.validate();
   sacOptions(a).validate();
-#ifdef METAPREF_HAS_WEB_TEACHER
-  if (a.teacher == "web") {
-    WebTeacherOptions w;
-    w.host = a.host;
-    w.port = a.port;
-    w.token = a.token;
-    try {
-      w.validate();
-    } catch (const InvalidArgument& e) {
-      const std::string m = e.what();
-      throw BadArgument((m.find("token") != std::string::npos  ? "--token: "
-                         : m.find("host") != std::string::npos ? "--host: "
-                                                               : "--port: ") + m);
-    }
-  }
-#endif
   // Memory, before allocating: the replay buffer (s, a, r, s' and flags per step, floats) and
   // the reward ensemble with its Adam moments (3 copies of the parameters).
   const auto obs = static_cast<double>(env.observationDim()), act = static_cast<double>(env.actionDim());
