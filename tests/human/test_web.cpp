@@ -728,3 +728,33 @@ TEST_CASE("WebTeacher and textPlot: the task's target is shown when given, never
   CHECK(std::abs((static_cast<double>(w.front().second) + 0.5) / 30 - (target->center.x() - lo.x()) / (hi.x() - lo.x())) <= 1.0 / 30);
   CHECK(std::abs((static_cast<double>(w.front().first) + 0.5) / 15 - (hi.y() - target->center.y()) / (hi.y() - lo.y())) <= 1.0 / 15);
 }
+
+TEST_CASE("readLearningCurve: the page plots only rows whose CRC-32 holds", "[human][web][logs]") {
+  const auto dir = std::filesystem::temp_directory_path() / ("metapref_curve_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  const auto path = dir / "metrics.csv";
+  const std::string header =
+      "env_steps,queries_asked,queries_labelled,queries_skipped,teacher_agreement,reward_accuracy,"
+      "reward_epochs,eval_return,eval_success,eval_goal_distance,wall_seconds,crc32";
+  const std::string r1 = checkedLine("1000,6,6,0,1,0.9,3,-50.5,0,0.2,1.5", ',');
+  const std::string r2 = checkedLine("2000,12,12,0,1,0.9,3,-40.25,0,0.1,3", ',');
+  const std::string r3 = checkedLine("3000,18,18,0,1,0.9,3,-30,1,0.01,4.5", ',');
+  auto write = [&](const std::string& text) { std::ofstream(path, std::ios::binary | std::ios::trunc) << text; };
+  write(header + "\n" + r1 + "\n" + r2 + "\n" + r3 + "\n");
+  auto curve = readLearningCurve(path);
+  REQUIRE(curve.size() == 3);
+  CHECK(curve[1] == std::pair<double, double>(2000.0, -40.25));
+  // A changed return (the plot would show +10): that row is left out, the others stay.
+  std::string damaged = r2;
+  damaged.replace(damaged.find("-40.25"), 6, "+10.00");
+  write(header + "\n" + r1 + "\n" + damaged + "\n" + r3 + "\n");
+  curve = readLearningCurve(path);
+  REQUIRE(curve.size() == 2);
+  CHECK(curve[0].first == 1000.0);
+  CHECK(curve[1].first == 3000.0);
+  // A torn last row (the run is appending): left out.
+  write(header + "\n" + r1 + "\n" + r2.substr(0, 10));
+  CHECK(readLearningCurve(path).size() == 1);
+  CHECK(readLearningCurve(dir / "none.csv").empty());
+  std::filesystem::remove_all(dir);
+}

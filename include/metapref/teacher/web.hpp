@@ -70,6 +70,7 @@
 #include <vector>
 
 #include "metapref/core/check.hpp"
+#include "metapref/core/checked_lines.hpp"
 #include "metapref/core/random.hpp"
 #include "metapref/teacher/concepts.hpp"
 #include "metapref/teacher/human_log.hpp"
@@ -236,20 +237,25 @@ struct WebResponse {
 
 /**
  * The (x, eval_return) points of a metrics.csv (trainer/metrics.hpp) for the learning-curve plot:
- * x = env_steps; unreadable rows (a torn last line) are skipped, a missing file gives none.
+ * x = env_steps.  Each row of a checked file (header ending in `crc32`) must hold its CRC-32
+ * (core/checked_lines.hpp); a row that does not (a torn last line while the run appends, or a
+ * damaged one) is left out of the plot, as is an unreadable row; a missing file gives none.  The
+ * page only shows the curve: the run's own reading of the file refuses damage.
  */
 inline std::vector<std::pair<double, double>> readLearningCurve(const std::filesystem::path& metricsCsv) {
   std::vector<std::pair<double, double>> out;
   std::ifstream in(metricsCsv);
-  std::string line;
-  bool header = true;
+  std::string line, payload;
+  if (!std::getline(in, line)) return out;
+  const bool checked = line.size() >= 6 && line.compare(line.size() - 6, 6, ",crc32") == 0;
   while (std::getline(in, line)) {
-    if (header) {
-      header = false;
-      continue;
+    if (checked) {
+      if (!verifyCheckedLine(line, LineFormat(','), payload)) continue;
+    } else {
+      payload = line;
     }
     std::vector<std::string> cells;
-    std::stringstream ss(line);
+    std::stringstream ss(payload);
     std::string cell;
     while (std::getline(ss, cell, ',')) cells.push_back(cell);
     if (cells.size() < 11) continue;
